@@ -1,0 +1,53 @@
+# All targets use a local virtual environment in .venv, created here from $(PYTHON) (Python 3.11).
+SHELL := /bin/bash
+.SHELLFLAGS := -eu -o pipefail -c
+.DEFAULT_GOAL := test
+
+PYTHON ?= python3
+VENV := .venv
+VPY := $(VENV)/bin/python
+STAMP := $(VENV)/.stamp
+PIP := $(VPY) -m pip
+
+export PIP_DISABLE_PIP_VERSION_CHECK := 1
+export PIP_ROOT_USER_ACTION := ignore
+# rclpy.init() needs a logging directory, taken from HOME (or ROS_HOME / ROS_LOG_DIR).
+ifeq ($(strip $(HOME)),)
+HOME := $(CURDIR)/$(VENV)/home
+endif
+export HOME
+
+# Exit 1 unless the given interpreter is CPython 3.11.
+IS_PY311 = $(1) -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))' 2>/dev/null
+
+.PHONY: venv demo test lint
+
+# Full dependency install: only when pyproject.toml changed (or the venv is new).
+$(STAMP): pyproject.toml
+	@$(call IS_PY311,$(PYTHON)) || { \
+	  echo "error: '$(PYTHON)' is not Python 3.11 ($$($(PYTHON) --version 2>&1 || true))." \
+	       "Run with PYTHON=/path/to/python3.11." >&2; exit 1; }
+	@test -x $(VPY) || { echo "creating $(VENV) with $$($(PYTHON) --version)"; $(PYTHON) -m venv $(VENV); }
+	@$(call IS_PY311,$(VPY)) || { \
+	  echo "error: $(VENV) is not a Python 3.11 venv; remove it (rm -rf $(VENV)) and retry." >&2; exit 1; }
+	@echo "installing dependencies into $(VENV) (pip install '.[test]')"
+	$(PIP) install -q --upgrade pip setuptools wheel
+	$(PIP) install -q ".[test]"
+	@touch $@
+
+# Every run: quick regular (non-editable) reinstall of the project itself, so the venv matches the tree.
+venv: $(STAMP)
+	@rm -rf build
+	@$(PIP) install -q --no-deps --no-build-isolation --force-reinstall .
+
+demo: venv
+	$(VENV)/bin/exo solve --step-length 0.5 --step-duration 0.5
+
+test: venv
+	$(VPY) -m pytest
+
+lint: venv
+	@rc=0; \
+	$(VENV)/bin/ruff check exo_core exo_cli exo_nodes tests bench || rc=1; \
+	$(VENV)/bin/mypy exo_core || rc=1; \
+	exit $$rc

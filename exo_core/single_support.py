@@ -1,0 +1,138 @@
+"""Single support: the ballistic flow on one foot (eqs. 11-18) and its COP law (eqs. 15-17).
+
+The stance foot is flat and fixed, so the hip follows the stance-leg angles and the flow lives
+in reduced coordinates ``p`` (5 angles for the biped alone, eq. 13; 4 with the stance knee
+locked by the exoskeleton brake, eq. 14, with ``phi = q1 = q2``). The only human torque is the
+stance ankle torque Gamma5 = l_x r_1y + l_y r_1x (eq. 17), whose COP abscissa l_x follows
+``psi(t/T)`` from the heel (-l_f) to L_f (eq. 15).
+
+Naming: the *flow* is :func:`flow_rhs`; the touchdown *guard* (swing-ankle height witness) is
+:func:`swing_clearance`; the *reset map* (impact) lives in :mod:`exo_core.double_support`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .model import Array, Biped, PlanarChain, up
+
+# psi(s) = a0 + a1 s + a2 s^2 + a3 s^3 + a4 s^4 with psi(0)=0, psi(1)=1, psi'(0)=psi'(1)=0,
+# psi(1/2)=1/2 (§3.2). Solving the five conditions gives a = (0, 0, 3, -2, 0): the quartic
+# coefficient vanishes and psi is the cubic "smoothstep" 3 s^2 - 2 s^3 (symmetric about 1/2,
+# so the fifth condition adds nothing). See tests/core/test_single_support.py.
+PSI_COEFFS: Array = np.linalg.solve(
+    np.array([[1, 0, 0, 0, 0], [1, 1, 1, 1, 1], [0, 1, 0, 0, 0], [0, 1, 2, 3, 4],
+              [1, 0.5, 0.25, 0.125, 0.0625]], dtype=float),
+    np.array([0, 1, 0, 0, 0.5], dtype=float))
+
+
+def psi(s: Array | float) -> Array:
+    """COP progression psi(t/T) of eq. (16); s in [0, 1]."""
+    a = PSI_COEFFS
+    s = np.asarray(s, dtype=float)
+    return np.asarray(a[0] + s * (a[1] + s * (a[2] + s * (a[3] + s * a[4]))))
+
+
+def cop_abscissa(s: Array | float, heel: float, cop_end: float) -> Array:
+    """l_x(t/T) of eq. (15), m (forward of the ankle's projection)."""
+    return np.asarray(-heel + psi(s) * (cop_end + heel))
+
+
+@dataclass(frozen=True)
+class StanceDynamics:
+    """The single-support flow of one case: chain pinned at the stance ankle + COP law."""
+
+    biped: Biped
+    knee_locked: bool
+    chain: PlanarChain
+    S: Array  # q = S p
+
+    @classmethod
+    def of(cls, biped: Biped, knee_locked: bool) -> StanceDynamics:
+        """Build it for ``biped``; the stance knee is locked when the exoskeleton is worn."""
+        return cls(biped, knee_locked, biped.stance_chain(knee_locked), biped.reduction(knee_locked))
+
+    @property
+    def n(self) -> int:
+        """Number of reduced coordinates (5 or 4)."""
+        return self.chain.na
+
+    def accel(self, t: float, p: Array, w: Array, T: float, ankle_torque: bool = True) \
+            -> tuple[Array, Array, float]:
+        """Accelerations, ground reaction r1 (2,) and ankle torque Gamma5 at time t.
+
+        With ``ankle_torque=False`` Gamma5 = 0 (a passive pinned chain; used to check energy
+        conservation).
+        """
+        ch = self.chain
+        M = ch.mass_matrix(p)
+        b = ch.bias(p, w)
+        beta = ch.beta
+        w2 = w * w
+        sq, cq = np.sin(p), np.cos(p)
+        g = ch.g
+        mt = ch.total_mass
+        foot = self.biped.model.foot
+        if ankle_torque:
+            lx = float(cop_abscissa(t / T, foot.heel, foot.cop_end))
+            ly = foot.ankle_height
+            # r = sum_j beta_j (pdd_j e_perp_j - w_j^2 e_j) + m g y
+            k = beta * (-lx * sq - ly * cq)
+            k0 = float(np.dot(beta * w2, -lx * cq + ly * sq)) + lx * mt * g
+            M = M.copy()
+            M[0, :] -= k
+            rhs = -b
+            rhs[0] += k0
+            a = np.asarray(np.linalg.solve(M, rhs), dtype=float)
+            gamma5 = float(k @ a + k0)
+        else:
+            a = np.asarray(np.linalg.solve(M, -b), dtype=float)
+            gamma5 = 0.0
+        rx = float(np.dot(beta, -cq * a + w2 * sq))
+        ry = float(np.dot(beta, -sq * a - w2 * cq)) + mt * g
+        return a, np.array([rx, ry]), gamma5
+
+    def rhs(self, t: float, s: Array, T: float, ankle_torque: bool = True) -> Array:
+        """Flow on the augmented state ``s = (p, w, W_ss)``; dW_ss/dt = |Gamma5 * theta5_dot|."""
+        n = self.n
+        p, w = s[:n], s[n:2 * n]
+        a, _, gamma5 = self.accel(t, p, w, T, ankle_torque)
+        out = np.empty_like(s)
+        out[:n] = w
+        out[n:2 * n] = a
+        out[2 * n] = abs(gamma5 * w[0])  # theta5 = q1 = p[0] in both reductions
+        return out
+
+    def brake_torque(self, t: float, p: Array, w: Array, T: float) -> float:
+        """Brake torque Gamma1 keeping the stance knee locked (exo case), N*m.
+
+        Recovered from the unreduced (5-angle, pinned) equation of the stance thigh, on which
+        Gamma1 acts with +1 (column D1 of eq. 7). Zero for the biped alone.
+        """
+        if not self.knee_locked:
+            return 0.0
+        a, _, _ = self.accel(t, p, w, T)
+        free = self.biped.stance_chain(knee_locked=False)
+        q, v, qa = self.S @ p, self.S @ w, self.S @ a
+        return float((free.mass_matrix(q) @ qa + free.bias(q, v))[1])
+
+    def angles(self, p: Array) -> Array:
+        """Five absolute angles q from reduced coordinates (last axis)."""
+        return np.asarray(np.tensordot(p, self.S.T, axes=([-1], [0])))
+
+    def swing_ankle(self, q: Array) -> Array:
+        """Swing-ankle position (2,) with the stance ankle at (0, l_y)."""
+        b = self.biped
+        hip = b.hip_from_stance(q)
+        return np.asarray(hip - b.l_thigh * up(q[2]) - b.l_shin * up(q[3]))
+
+
+def swing_clearance(dyn: StanceDynamics, q: Array) -> float:
+    """Guard / touchdown witness: height of the swing ankle above its ground height l_y, m.
+
+    The massless foot can be re-oriented instantly, so the sole clears the floor when this is
+    positive.
+    """
+    return float(dyn.swing_ankle(q)[1] - dyn.biped.model.foot.ankle_height)

@@ -1,0 +1,1 @@
+"""Repository-wide pytest configuration (intentionally empty for now)."""
