@@ -1,0 +1,453 @@
+"""The periodic ballistic gait: boundary-value problem (§3.3), double support (§3.4), energy (§4).
+
+:func:`solve_gait` solves one case (alone / exo) at one (L, T); :func:`compare` solves both and
+reports the exoskeleton's economy ``(W_alone - W_exo) / W_alone``.
+
+Boundary configurations (§3.1): both legs straight, trunk at ``trunk_angle`` (-3 deg), the stance
+leg (leg 1) in front at t = 0 and behind at t = T (legs swapped), both ankles at the ankle height
+``l_y`` and ``L`` apart. With straight legs of length l the leg angles are +-alpha, sin(alpha) =
+L / (2 l).
+
+The BVP (5 unknown initial rates alone, 4 with the locked stance knee) is solved by shooting with
+a damped Newton method; the Jacobian is the central finite difference of whole compiled RK4
+integrations (checked against a finer difference in the tests). The BVP has several solution
+branches. We look for the *human-like* one deliberately: Newton is started from seeds built
+from the physical picture of a step (the stance leg rotates forward as an inverted pendulum, the
+swing thigh swings forward while the swing shin first rotates backward, i.e. the swing knee
+flexes), expressed in units of alpha/T so they scale with the step, and every converged branch is
+classified by its features (:class:`Features`). A warm start from a neighbouring solution is
+tried first; it is accepted only if it stays human-like (so a sweep reports a fold instead of
+silently jumping branches).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from enum import Enum
+
+import numpy as np
+from scipy.optimize import root
+
+from . import fastflow
+from .config import check, param
+from .double_support import DSOptions, DSResult, DSStatus, solve_double_support
+from .errors import ParameterError
+from .model import Array, Biped, Case, joint_angles, swap_legs
+from .params import ModelParams
+from .single_support import StanceDynamics, cop_abscissa
+
+
+@dataclass(frozen=True)
+class GaitSpec:
+    """What gait is asked for: step length and duration, and the boundary trunk angle."""
+
+    step_length: float = param(0.5, "L: step length (ankle to ankle in double support)", "m", 0.0, 2.0,
+                               lo_open=True)
+    step_duration: float = param(0.45, "T: duration of the single-support phase", "s", 0.0, 5.0, lo_open=True)
+    trunk_angle: float = param(-3.0, "q5 at both boundary configurations (negative = leaning forward)",
+                               "deg", -45.0, 45.0)
+
+    def validate_for(self, model: ModelParams) -> None:
+        """Raise :class:`ParameterError` if the step does not fit this walker."""
+        check(self)
+        lmax = 2.0 * model.leg_length
+        if self.step_length >= lmax:
+            raise ParameterError(
+                f"step_length must be in (0, {lmax:g}) m: with straight legs of {model.leg_length:g} m the "
+                f"ankles cannot be further apart, got {self.step_length:g}.")
+
+
+@dataclass(frozen=True)
+class SolverOptions:
+    """Numerical options of the gait solver."""
+
+    friction: float | None = param(None, "mu: friction cones |r_x| <= mu r_y, |I_x| <= mu I_y (None: off)",
+                                   "", 0.0, 10.0)
+    max_step: float = param(5e-4, "RK4 step of the single-support integration", "s", 1e-5, 0.01)
+    newton_tol: float = param(1e-9, "shooting residual tolerance on the final angles", "rad", 1e-14, 1e-3)
+    max_iterations: int = param(40, "Newton iterations per start", "", 1, 500)
+    clearance_tolerance: float = param(0.0, "swing-foot penetration still called admissible", "m", 0.0, 0.05)
+
+
+#: Where the seeds of :meth:`GaitSolver.seeds` are known to reach the human-like branch (the paper's
+#: stick-figure point, §5.1); continuation starts here when no seed converges at the asked point.
+REFERENCE_POINT = (0.5, 0.45)
+
+
+class BVPStatus(Enum):
+    """Outcome of the single-support boundary-value problem."""
+
+    CONVERGED = "converged"
+    NOT_CONVERGED = "not_converged"
+    NOT_HUMAN_LIKE = "not_human_like"  # converged, but only on a branch without human-like features
+
+
+class GaitStatus(Enum):
+    """Outcome of a whole gait solution."""
+
+    OK = "ok"
+    BVP_FAILED = "bvp_failed"
+    DS_FAILED = "ds_failed"
+
+
+@dataclass(frozen=True)
+class Features:
+    """Shape of a single-support solution, used to tell the human-like branch from others (deg)."""
+
+    swing_knee_max: float
+    swing_knee_min: float
+    stance_knee_min: float
+    stance_knee_max: float
+    trunk_excursion: float
+
+    def human_like(self) -> tuple[bool, str]:
+        """True (and why not, otherwise) for a human-like ballistic step (§3.3, §5.1)."""
+        if not (15.0 <= self.swing_knee_max <= 120.0):
+            return False, f"swing knee flexes {self.swing_knee_max:.1f} deg at most (human-like: 15..120)"
+        if self.swing_knee_min < -5.0:
+            return False, f"swing knee hyper-extends by {-self.swing_knee_min:.1f} deg"
+        if max(abs(self.stance_knee_min), abs(self.stance_knee_max)) > 20.0:
+            return False, "stance knee bends more than 20 deg"
+        if self.trunk_excursion > 20.0:
+            return False, f"trunk swings {self.trunk_excursion:.1f} deg from its boundary angle"
+        return True, "human-like"
+
+
+@dataclass(frozen=True)
+class Check:
+    """One a-posteriori admissibility check (§3.3) with the number behind it."""
+
+    name: str
+    value: float
+    unit: str
+    passed: bool
+    requirement: str
+
+
+@dataclass
+class Trajectory:
+    """Sampled single-support motion: t (K,), q (K, 5), qdot (K, 5), ground reaction r (K, 2),
+    ankle torque (K,), brake torque (K,), swing-ankle clearance (K,), COP abscissa (K,)."""
+
+    t: Array
+    q: Array
+    qdot: Array
+    r: Array
+    gamma5: Array
+    gamma1: Array
+    clearance: Array
+    cop: Array
+
+
+@dataclass
+class BVPResult:
+    """Solution of the single-support BVP for one case."""
+
+    success: bool
+    status: BVPStatus
+    message: str
+    w0: Array = field(default_factory=lambda: np.zeros(0))  # reduced initial rates
+    residual: float = float("inf")
+    iterations: int = 0
+    features: Features | None = None
+    branches_seen: int = 0
+
+
+@dataclass
+class GaitResult:
+    """A complete gait for one case: BVP, checks, double support, energies (J per step)."""
+
+    case: Case
+    spec: GaitSpec
+    success: bool
+    status: GaitStatus
+    message: str
+    bvp: BVPResult
+    W_ss: float = float("nan")
+    W_ds: float = float("nan")
+    W: float = float("nan")
+    checks: list[Check] = field(default_factory=list)
+    admissible: bool = False
+    ds: DSResult | None = None
+    trajectory: Trajectory | None = None
+    x_T: Array = field(default_factory=lambda: np.zeros(7))
+    v_b: Array = field(default_factory=lambda: np.zeros(7))
+    v_a: Array = field(default_factory=lambda: np.zeros(7))
+    friction_needed_ss: float = float("nan")
+    max_brake_torque: float = 0.0
+
+
+@dataclass
+class Comparison:
+    """Both cases at one (L, T) and the exoskeleton's economy."""
+
+    alone: GaitResult
+    exo: GaitResult
+
+    @property
+    def economy(self) -> float:
+        """(W_alone - W_exo) / W_alone; NaN unless both solved."""
+        if not (self.alone.success and self.exo.success):
+            return float("nan")
+        return (self.alone.W - self.exo.W) / self.alone.W
+
+
+class GaitSolver:
+    """Solver for one walker (model + case); reuse it across (L, T) to warm-start."""
+
+    def __init__(self, model: ModelParams, case: Case, options: SolverOptions | None = None) -> None:
+        self.model = model
+        self.case = case
+        self.options = options or SolverOptions()
+        check(self.options)
+        self.biped = Biped(model, case)
+        self.dyn = StanceDynamics.of(self.biped, knee_locked=case is Case.EXO)
+        ch = self.dyn.chain
+        f = model.foot
+        self._consts = (ch.mu, ch.beta, ch.inertia, ch.g, ch.total_mass, f.heel, f.cop_end, f.ankle_height)
+        self.last_w0: Array | None = None
+
+    # -- boundary configurations ---------------------------------------------------------------
+    def boundary(self, spec: GaitSpec) -> tuple[Array, Array, Array]:
+        """(q(0), p(0), p(T)): 5 angles at t = 0 and the reduced start/end configurations."""
+        a = math.asin(spec.step_length / (2.0 * self.biped.leg_length))
+        tr = math.radians(spec.trunk_angle)
+        q0 = np.array([a, a, -a, -a, tr])
+        qT = np.array([-a, -a, a, a, tr])
+        sel = [0, 2, 3, 4] if self.case is Case.EXO else [0, 1, 2, 3, 4]
+        return q0, q0[sel], qT[sel]
+
+    def nsteps(self, T: float) -> int:
+        """RK4 steps for a single support of duration T."""
+        return max(20, int(math.ceil(T / self.options.max_step)))
+
+    def seeds(self, spec: GaitSpec) -> list[Array]:
+        """Initial rates to start Newton from, most human-like first (units alpha/T, see module doc)."""
+        a = math.asin(spec.step_length / (2.0 * self.biped.leg_length))
+        u = a / spec.step_duration
+        out: list[Array] = []
+        for thigh, shin, stance_knee in ((5.5, -8.0, -1.5), (4.0, -6.0, -1.0), (7.0, -11.0, -2.0),
+                                         (5.5, -12.0, -1.5), (3.0, -4.0, 0.0), (8.0, -8.0, -1.5)):
+            stance, trunk = -2.5, 1.2
+            if self.case is Case.EXO:
+                out.append(np.array([stance, thigh, shin, trunk]) * u)
+            else:
+                # stance shin and thigh: the knee may move; seed a slight early extension
+                out.append(np.array([stance - stance_knee, stance + stance_knee, thigh, shin, trunk]) * u)
+        return out
+
+    # -- flow ------------------------------------------------------------------------------------
+    def integrate(self, spec: GaitSpec, w0: Array, record: bool = False) -> Array:
+        """Final (or every) augmented state (p, pdot, W_ss) of the flow from the start of the step."""
+        _, p0, _ = self.boundary(spec)
+        return np.asarray(fastflow.integrate(p0, np.asarray(w0, float), spec.step_duration,
+                                             self.nsteps(spec.step_duration), *self._consts, True, record))
+
+    def residual_and_jacobian(self, spec: GaitSpec, w0: Array, eps: float = 1e-6) -> tuple[Array, Array]:
+        """Shooting residual p(T) - p_T (n,) and its Jacobian d p(T) / d w0 (n, n)."""
+        _, p0, pT = self.boundary(spec)
+        final, J = fastflow.shoot_with_jacobian(p0, np.asarray(w0, float), spec.step_duration,
+                                                self.nsteps(spec.step_duration), *self._consts, eps)
+        n = self.dyn.n
+        return np.asarray(final[:n] - pT), np.asarray(J)
+
+    def residual(self, spec: GaitSpec, w0: Array) -> Array:
+        """Shooting residual p(T) - p_T (n,) only."""
+        _, _, pT = self.boundary(spec)
+        return np.asarray(self.integrate(spec, w0)[0, : self.dyn.n] - pT)
+
+    def newton(self, spec: GaitSpec, w0: Array) -> tuple[Array, float, int]:
+        """Trust-region (Powell hybrid, dogleg) Newton on the shooting residual from ``w0``.
+
+        Returns (w0*, |residual|_inf, Jacobian evaluations). The Jacobian is
+        :meth:`residual_and_jacobian`'s (variations of whole integrations).
+        """
+        w_start = np.array(w0, float)
+
+        def fun(w: Array) -> Array:
+            r = self.residual(spec, w)
+            return np.where(np.isfinite(r), r, 1e6)
+
+        def jac(w: Array) -> Array:
+            return self.residual_and_jacobian(spec, w)[1]
+
+        try:
+            sol = root(fun, w_start, jac=jac, method="hybr",
+                       options={"xtol": 1e-13, "maxfev": 60 * self.options.max_iterations})
+        except (ValueError, FloatingPointError):
+            return w_start, float("inf"), 0
+        w = np.asarray(sol.x, float)
+        res = float(np.abs(self.residual(spec, w)).max())
+        return w, (res if np.isfinite(res) else float("inf")), int(getattr(sol, "njev", 0))
+
+    def features(self, spec: GaitSpec, w0: Array) -> Features:
+        """Features of the motion from ``w0`` (see :class:`Features`)."""
+        states = self.integrate(spec, w0, record=True)
+        q = self.dyn.angles(states[:, : self.dyn.n])
+        th = np.degrees(joint_angles(np.vstack([q.T, np.zeros((2, len(q)))])))
+        return Features(float(th[3].max()), float(th[3].min()), float(th[0].min()), float(th[0].max()),
+                        float(np.abs(np.degrees(q[:, 4]) - spec.trunk_angle).max()))
+
+    def _continue_from_reference(self, spec: GaitSpec) -> BVPResult | None:
+        """Follow the human-like branch from the reference point to ``spec`` (adaptive steps)."""
+        L0, T0 = REFERENCE_POINT
+        start = self.solve_bvp(replace(spec, step_length=L0, step_duration=T0), continuation=False)
+        if not start.success:
+            return None
+        w, s, ds = start.w0, 0.0, 0.01 / max(abs(spec.step_length - L0), abs(spec.step_duration - T0))
+        feat = start.features
+        res, it = start.residual, 0
+        while s < 1.0:
+            s_try = min(1.0, s + ds)
+            sub = replace(spec, step_length=L0 + s_try * (spec.step_length - L0),
+                          step_duration=T0 + s_try * (spec.step_duration - T0))
+            w_try, res_try, it = self.newton(sub, w)
+            if res_try < self.options.newton_tol:
+                feat = self.features(sub, w_try)
+                ok, why = feat.human_like()
+                if not ok:
+                    return BVPResult(False, BVPStatus.NOT_HUMAN_LIKE,
+                                     f"the human-like branch followed from L = {L0:g} m, T = {T0:g} s stops "
+                                     f"being human-like at L = {sub.step_length:.4f} m, "
+                                     f"T = {sub.step_duration:.4f} s ({why})", w_try, res_try, it, feat, 1)
+                w, s, res = w_try, s_try, res_try
+                ds *= 1.5
+            else:
+                ds *= 0.5
+                if ds < 1e-3 / max(abs(spec.step_length - L0), abs(spec.step_duration - T0), 1e-9):
+                    Ls, Ts = L0 + s * (spec.step_length - L0), T0 + s * (spec.step_duration - T0)
+                    return BVPResult(False, BVPStatus.NOT_CONVERGED,
+                                     f"the human-like branch from L = {L0:g} m, T = {T0:g} s cannot be "
+                                     f"followed past L = {Ls:.4f} m, T = {Ts:.4f} s (a fold or a singular shooting "
+                                     "Jacobian)", w, res, it, feat, 1)
+        self.last_w0 = w
+        return BVPResult(True, BVPStatus.CONVERGED,
+                         f"converged on the human-like branch (continuation from L = {L0:g} m, T = {T0:g} s)",
+                         w, res, it, feat, 1)
+
+    def solve_bvp(self, spec: GaitSpec, warm: Array | None = None, continuation: bool = True) -> BVPResult:
+        """Find the human-like solution of the single-support BVP (see module docstring)."""
+        spec.validate_for(self.model)
+        starts: list[Array] = []
+        if warm is not None:
+            starts.append(np.asarray(warm, float))
+        starts += self.seeds(spec)
+        seen: list[Array] = []
+        other: BVPResult | None = None
+        for w_start in starts:
+            w, res, it = self.newton(spec, w_start)
+            if res >= self.options.newton_tol or not np.all(np.isfinite(w)):
+                continue
+            if any(np.abs(w - s).max() < 1e-5 for s in seen):
+                continue
+            seen.append(w)
+            feat = self.features(spec, w)
+            ok, why = feat.human_like()
+            if ok:
+                self.last_w0 = w
+                return BVPResult(True, BVPStatus.CONVERGED, "converged on the human-like branch", w, res, it,
+                                 feat, len(seen))
+            if other is None:
+                other = BVPResult(False, BVPStatus.NOT_HUMAN_LIKE,
+                                  f"the boundary-value problem converged only on a branch that is not "
+                                  f"human-like ({why})", w, res, it, feat, len(seen))
+        if continuation and (spec.step_length, spec.step_duration) != REFERENCE_POINT:
+            cont = self._continue_from_reference(spec)
+            if cont is not None and (cont.success or other is None):
+                return cont
+        if other is not None:
+            other.branches_seen = len(seen)
+            return other
+        return BVPResult(False, BVPStatus.NOT_CONVERGED,
+                         f"the boundary-value problem did not converge at L = {spec.step_length:g} m, "
+                         f"T = {spec.step_duration:g} s from any of {len(starts)} starts")
+
+    # -- a-posteriori quantities -------------------------------------------------------------
+    def trajectory(self, spec: GaitSpec, w0: Array, samples: int = 201) -> Trajectory:
+        """Sampled motion with ground reaction, ankle and brake torques and swing clearance."""
+        states = self.integrate(spec, w0, record=True)
+        n = self.dyn.n
+        N = len(states) - 1
+        idx = np.unique(np.linspace(0, N, min(samples, N + 1)).round().astype(int))
+        T = spec.step_duration
+        t = idx * (T / N)
+        P, W = states[idx, :n], states[idx, n:2 * n]
+        K = len(idx)
+        r = np.empty((K, 2))
+        g5 = np.empty(K)
+        g1 = np.zeros(K)
+        clear = np.empty(K)
+        for k in range(K):
+            _, r[k], g5[k] = self.dyn.accel(float(t[k]), P[k], W[k], T)
+            g1[k] = self.dyn.brake_torque(float(t[k]), P[k], W[k], T)
+        q = self.dyn.angles(P)
+        qd = self.dyn.angles(W)
+        for k in range(K):
+            clear[k] = self.dyn.swing_ankle(q[k])[1] - self.model.foot.ankle_height
+        cop = cop_abscissa(t / T, self.model.foot.heel, self.model.foot.cop_end)
+        return Trajectory(t, q, qd, r, g5, g1, clear, np.asarray(cop))
+
+    def checks(self, spec: GaitSpec, traj: Trajectory, feat: Features) -> list[Check]:
+        """The admissibility checks of §3.3 plus the friction the step needs."""
+        inner = slice(1, -1)
+        ry_min = float(traj.r[:, 1].min())
+        clear_min = float(traj.clearance[inner].min())
+        tol = self.options.clearance_tolerance
+        th4 = np.degrees(traj.q[:, 2] - traj.q[:, 3])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = np.where(traj.r[:, 1] > 0, np.abs(traj.r[:, 0]) / traj.r[:, 1], np.inf)
+        mu_need = float(ratio.max())
+        foot = self.model.foot
+        out = [
+            Check("min vertical ground reaction", ry_min, "N", ry_min > 0.0, "> 0 (no take-off)"),
+            Check("min swing-foot clearance", clear_min, "m", clear_min > -tol,
+                  f"> {-tol:g} over 0 < t < T (swing foot above the ground)"),
+            Check("swing knee bends forward", float(th4[inner].min()), "deg", bool(th4[inner].min() >= -0.5)
+                  and feat.swing_knee_max > 0.0, "flexion >= 0 over 0 < t < T"),
+            Check("COP inside the foot", float(traj.cop.max()), "m",
+                  bool(traj.cop.min() >= -foot.heel - 1e-12 and traj.cop.max() <= foot.cop_end + 1e-12),
+                  f"in [-l_f, L_f] = [{-foot.heel:g}, {foot.cop_end:g}] (by construction of eq. 15)"),
+        ]
+        mu = self.options.friction
+        out.append(Check("friction coefficient needed (single support)", mu_need, "",
+                         True if mu is None else mu_need <= mu,
+                         "informative" if mu is None else f"<= mu = {mu:g}"))
+        return out
+
+    # -- whole gait ------------------------------------------------------------------------------
+    def solve(self, spec: GaitSpec, warm: Array | None = None) -> GaitResult:
+        """BVP + checks + double support + energy for this case at ``spec``."""
+        spec.validate_for(self.model)
+        bvp = self.solve_bvp(spec, warm if warm is not None else self.last_w0)
+        if not bvp.success:
+            return GaitResult(self.case, spec, False, GaitStatus.BVP_FAILED, bvp.message, bvp)
+        w0 = bvp.w0
+        final = self.integrate(spec, w0)[0]
+        n = self.dyn.n
+        S = self.dyn.S
+        q0, _, _ = self.boundary(spec)
+        x_T, v_b = self.biped.full_state(S @ final[:n], S @ final[n:2 * n])
+        _, v_next = self.biped.full_state(q0, S @ w0)
+        v_a = swap_legs(v_next)
+        traj = self.trajectory(spec, w0)
+        assert bvp.features is not None
+        checks = self.checks(spec, traj, bvp.features)
+        ds = solve_double_support(self.biped, x_T, v_b, v_a, DSOptions(friction=self.options.friction))
+        W_ss = float(final[2 * n])
+        ok = ds.success
+        result = GaitResult(
+            self.case, spec, ok, GaitStatus.OK if ok else GaitStatus.DS_FAILED,
+            "solved" if ok else ds.message, bvp, W_ss=W_ss, W_ds=ds.W_ds if ok else float("nan"),
+            W=W_ss + ds.W_ds if ok else float("nan"), checks=checks, admissible=all(c.passed for c in checks),
+            ds=ds, trajectory=traj, x_T=x_T, v_b=v_b, v_a=v_a,
+            friction_needed_ss=checks[-1].value, max_brake_torque=float(np.abs(traj.gamma1).max()))
+        if ds.status is DSStatus.INFEASIBLE:
+            result.message = ds.message
+        return result
+
+
+def compare(model: ModelParams, spec: GaitSpec, options: SolverOptions | None = None) -> Comparison:
+    """Solve both cases at ``spec``."""
+    return Comparison(GaitSolver(model, Case.ALONE, options).solve(spec),
+                      GaitSolver(model, Case.EXO, options).solve(spec))
