@@ -319,8 +319,8 @@ class GaitSolver:
                     Ls, Ts = L0 + s * (spec.step_length - L0), T0 + s * (spec.step_duration - T0)
                     return BVPResult(False, BVPStatus.NOT_CONVERGED,
                                      f"the human-like branch from L = {L0:g} m, T = {T0:g} s cannot be "
-                                     f"followed past L = {Ls:.4f} m, T = {Ts:.4f} s (a fold or a singular shooting "
-                                     "Jacobian)", w, res, it, feat, 1)
+                                     f"followed past L = {Ls:.4f} m, T = {Ts:.4f} s (a fold or a "
+                                     "singular shooting Jacobian)", w, res, it, feat, 1)
         self.last_w0 = w
         return BVPResult(True, BVPStatus.CONVERGED,
                          f"converged on the human-like branch (continuation from L = {L0:g} m, T = {T0:g} s)",
