@@ -1,0 +1,102 @@
+"""The ``exo`` command line as a user runs it: a separate process, exit codes, stdout/stderr."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def run(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "exo_cli.main", *args], cwd=ROOT, capture_output=True,
+                          text=True, timeout=300)
+
+
+@pytest.fixture(scope="module")
+def headline() -> dict:
+    proc = run("solve", "--step-length", "0.5", "--step-duration", "0.45", "--json")
+    assert proc.returncode == 0, proc.stderr
+    return json.loads(proc.stdout)
+
+
+def test_solve_json_has_both_cases(headline: dict) -> None:
+    for case in ("alone", "exo"):
+        entry = headline[case]
+        assert entry["status"] == "ok"
+        assert entry["W"] == pytest.approx(entry["W_ss"] + entry["W_ds"], rel=1e-12)
+        assert entry["W_ss"] > 0 and entry["W_ds"] > 0
+        names = {c["name"] for c in entry["checks"]}
+        assert {"min vertical ground reaction", "min swing-foot clearance", "swing knee bends forward",
+                "COP inside the foot", "friction coefficient needed (single support)"} <= names
+        assert len(entry["double_support"]["friction_needed"]) == 3
+    e = headline["economy"]
+    assert e == pytest.approx((headline["alone"]["W"] - headline["exo"]["W"]) / headline["alone"]["W"])
+
+
+def test_solve_text_report() -> None:
+    proc = run("solve", "--step-length", "0.5", "--step-duration", "0.45", "--case", "exo")
+    assert proc.returncode == 0, proc.stderr
+    assert "W_ss" in proc.stdout and "W_ds" in proc.stdout and "admissibility" in proc.stdout
+
+
+def test_model_file_changes_the_result(tmp_path: Path, headline: dict) -> None:
+    f = tmp_path / "light.yaml"
+    f.write_text("payload:\n  mass: 20.0\n")
+    proc = run("solve", "--model", str(f), "--case", "exo", "--json")
+    assert proc.returncode == 0, proc.stderr
+    light = json.loads(proc.stdout)
+    assert light["payload_mass"] == 20.0
+    assert light["exo"]["W"] != pytest.approx(headline["exo"]["W"], rel=1e-3)
+
+
+@pytest.mark.parametrize("args, needle", [
+    (("--step-length", "2.5"), "step_length"),
+    (("--step-duration", "0"), "step_duration"),
+    (("--step-duration", "nan"), "step_duration"),
+    (("--step-length", "-0.1"), "step_length"),
+    (("--payload-mass", "-3"), "payload.mass"),
+    (("--model", "/nonexistent/model.yaml"), "model file"),
+    (("--step-length", "abc"), "--step-length"),
+])
+def test_bad_input_is_one_line_exit_2(args: tuple[str, ...], needle: str) -> None:
+    proc = run("solve", *args)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert needle in lines[0]
+    assert "Traceback" not in proc.stderr
+
+
+def test_bad_yaml_values(tmp_path: Path) -> None:
+    for text, needle in (("human:\n  shin:\n    mass: -1\n", "human.shin.mass"),
+                         ("human: [1, 2\n", "not valid YAML"),
+                         ("payload:\n  weight: 3\n", "payload.weight"),
+                         ("- 1\n- 2\n", "mapping")):
+        f = tmp_path / "m.yaml"
+        f.write_text(text)
+        proc = run("solve", "--model", str(f))
+        assert proc.returncode == 2, (text, proc.stdout)
+        assert needle in proc.stderr and "Traceback" not in proc.stderr
+        assert len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_non_convergence_exits_2_with_reason(tmp_path: Path) -> None:
+    # a walker whose legs are too short for this step length: fails validation with the leg length
+    f = tmp_path / "short.yaml"
+    f.write_text("human:\n  shin: {length: 0.2, com: 0.1}\n  thigh: {length: 0.2, com: 0.1}\n"
+                 "exo:\n  shin: {length: 0.2, com: 0.1}\n  thigh: {length: 0.2, com: 0.1}\n")
+    proc = run("solve", "--model", str(f), "--step-length", "0.9")
+    assert proc.returncode == 2
+    assert "step_length" in proc.stderr and "Traceback" not in proc.stderr
+
+
+@pytest.mark.parametrize("cmd", [(), ("solve",)])
+def test_help(cmd: tuple[str, ...]) -> None:
+    proc = run(*cmd, "--help")
+    assert proc.returncode == 0
+    assert "usage" in proc.stdout
