@@ -397,9 +397,9 @@ def minimise(prob: DoubleSupportProblem, warm: Array | None = None, grid: int | 
     step = (hi - lo) / (k - 1)
     for s in starts:
         p, w = _zoom(feval, s, step, zoom_rounds, d)
-        p, w = _polish(prob, p, w, Gp, gp)
         if w < best_w:
             best_p, best_w = p, w
+    best_p, best_w = _polish(prob, best_p, best_w, Gp, gp)
     z = prob.z_of(best_p)
     return _result(prob, best_p, z, evals, lo, hi)
 
