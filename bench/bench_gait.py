@@ -59,18 +59,22 @@ def main() -> None:
     print(f"{'case':6s} {'ours median [ms]':>17s} {'BVP [ms]':>9s} {'DS [ms]':>8s} {'baseline BVP [ms]':>18s}"
           f" {'ratio':>7s}")
     for case in (Case.ALONE, Case.EXO):
-        solver = GaitSolver(model, case)
-        ref = solver.solve(base)
-        assert ref.success, ref.message
-        spec = replace(base, step_duration=0.455)  # neighbouring point: a real warm start
-        t_full, res = timed(lambda: solver.solve(spec, warm=ref.bvp.w0), args.repeat)
-        t_bvp, bvp = timed(lambda: solver.solve_bvp(spec, warm=ref.bvp.w0), args.repeat)
-        t_ds, _ = timed(lambda: solve_double_support(solver.biped, res.x_T, res.v_b, res.v_a), args.repeat)
-        t_base, wb = timed(lambda: baseline_bvp(solver, spec, ref.bvp.w0), max(1, args.repeat // 5))
-        agree = float(np.abs(np.asarray(wb) - bvp.w0).max())
-        print(f"{case.value:6s} {1e3 * t_full:17.1f} {1e3 * t_bvp:9.1f} {1e3 * t_ds:8.1f} {1e3 * t_base:18.1f}"
-              f" {t_base / t_bvp:6.1f}x   (baseline and ours agree to {agree:.1e} rad/s)")
+        bench_case(model, base, case, args.repeat)
 
+
+def bench_case(model: ModelParams, base: GaitSpec, case: Case, repeat: int) -> None:
+    solver = GaitSolver(model, case)
+    ref = solver.solve(base)
+    assert ref.success, ref.message
+    w_ref = ref.bvp.w0
+    spec = replace(base, step_duration=0.455)  # neighbouring point: a real warm start
+    t_full, res = timed(lambda: solver.solve(spec, warm=w_ref), repeat)
+    t_bvp, bvp = timed(lambda: solver.solve_bvp(spec, warm=w_ref), repeat)
+    t_ds, _ = timed(lambda: solve_double_support(solver.biped, res.x_T, res.v_b, res.v_a), repeat)
+    t_base, wb = timed(lambda: baseline_bvp(solver, spec, w_ref), max(1, repeat // 5))
+    agree = float(np.abs(np.asarray(wb) - bvp.w0).max())
+    print(f"{case.value:6s} {1e3 * t_full:17.1f} {1e3 * t_bvp:9.1f} {1e3 * t_ds:8.1f} {1e3 * t_base:18.1f}"
+          f" {t_base / t_bvp:6.1f}x   (baseline and ours agree to {agree:.1e} rad/s)")
 
 if __name__ == "__main__":
     main()

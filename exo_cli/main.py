@@ -11,6 +11,7 @@ import math
 import sys
 from typing import Any, NoReturn
 
+from exo_cli.study_commands import add_study_parsers
 from exo_core.errors import ExoError
 from exo_core.gait import Comparison, GaitResult, GaitSolver, GaitSpec, SolverOptions
 from exo_core.model import Case
@@ -189,12 +190,7 @@ def build_parser() -> Parser:
                    help="which walker (default both)")
     s.add_argument("--json", action="store_true", help="print one JSON object (entries 'alone', 'exo')")
     s.set_defaults(func=cmd_solve)
-    try:
-        from exo_cli.study_commands import add_study_parsers
-    except ImportError:  # pragma: no cover - study commands are optional while being built
-        pass
-    else:
-        add_study_parsers(sub)
+    add_study_parsers(sub)
     return parser
 
 

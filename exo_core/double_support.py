@@ -457,10 +457,15 @@ def _result(prob: DoubleSupportProblem, p: Array, z: Array, evals: int, lo: Arra
     Ip = np.zeros(6)
     Ip[[0, 1, 2, 3, 5]] = z[L.Ip]
     gm, gi, gpl = z[L.Irm], z[L.Ir2], z[L.Irp]
-    near_box = bool(np.any(np.abs(z) > prob.cap * 0.999))
+    at_box = np.flatnonzero(np.abs(z) > prob.cap * 0.999)
+    near_box = bool(at_box.size)
     status = DSStatus.AT_SEARCH_BOUND if near_box else DSStatus.OPTIMAL
-    msg = ("optimum lies on the search box (max_speed/max_impulse); enlarge it" if near_box
-           else "minimum of the human's double-support energy found")
+    if near_box:
+        which = ", ".join(f"{L.names[i]} = {z[i]:.4g}" for i in at_box)
+        msg = (f"the double-support energy keeps decreasing up to the search box ({which}): no interior "
+               "optimum within DSOptions.max_speed / max_impulse")
+    else:
+        msg = "minimum of the human's double-support energy found"
     return DSResult(
         success=not near_box, status=status, message=msg, W_ds=float(em.sum() + ep.sum()),
         v_before=prob.vb.copy(), v_minus=z[L.vm].copy(), v_plus=z[L.vp].copy(), v_after=prob.va.copy(),
