@@ -379,8 +379,8 @@ class GaitSolver:
         g1 = np.zeros(K)
         clear = np.empty(K)
         for k in range(K):
-            _, r[k], g5[k] = self.dyn.accel(float(t[k]), P[k], W[k], T)
-            g1[k] = self.dyn.brake_torque(float(t[k]), P[k], W[k], T)
+            a, r[k], g5[k] = self.dyn.accel(float(t[k]), P[k], W[k], T)
+            g1[k] = self.dyn.brake_torque(P[k], W[k], a)
         q = self.dyn.angles(P)
         qd = self.dyn.angles(W)
         for k in range(K):

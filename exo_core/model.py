@@ -226,7 +226,6 @@ class PlanarChain:
 
     def angular_momentum(self, x: Array, v: Array, about: Array) -> float:
         """Angular momentum about the fixed world point ``about`` (2,), kg*m^2/s (z component)."""
-        q = x[: self.na]
         H = float(self.inertia @ v[: self.na])
         for k in range(self.C.shape[0]):
             if self.m[k] == 0.0:
@@ -235,7 +234,6 @@ class PlanarChain:
             r = self.point(c, x) - about
             vel = self.point_jacobian(c, x) @ v
             H += self.m[k] * (r[0] * vel[1] - r[1] * vel[0])
-        del q
         return H
 
 
@@ -283,7 +281,6 @@ class Biped:
         self.c_ankle = {1: np.array([-shin.length, -lt, 0, 0, 0.0]),
                         2: np.array([0, 0, -lt, -shin.length, 0.0])}
         self.c_knee = {1: np.array([0, -lt, 0, 0, 0.0]), 2: np.array([0, 0, -lt, 0, 0.0])}
-        self.c_top = np.array([0, 0, 0, 0, trunk.length])
 
     @property
     def total_mass(self) -> float:

@@ -13,6 +13,7 @@ Naming: the *flow* is :func:`flow_rhs`; the touchdown *guard* (swing-ankle heigh
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -105,18 +106,23 @@ class StanceDynamics:
         out[2 * n] = abs(gamma5 * w[0])  # theta5 = q1 = p[0] in both reductions
         return out
 
-    def brake_torque(self, t: float, p: Array, w: Array, T: float) -> float:
+    def brake_torque(self, p: Array, w: Array, a: Array) -> float:
         """Brake torque Gamma1 keeping the stance knee locked (exo case), N*m.
 
-        Recovered from the unreduced (5-angle, pinned) equation of the stance thigh, on which
-        Gamma1 acts with +1 (column D1 of eq. 7). Zero for the biped alone.
+        ``a`` are the reduced accelerations from :meth:`accel` at (p, w). Recovered from the
+        unreduced (5-angle, pinned) equation of the stance thigh, on which Gamma1 acts with +1
+        (column D1 of eq. 7). Zero for the biped alone.
         """
         if not self.knee_locked:
             return 0.0
-        a, _, _ = self.accel(t, p, w, T)
-        free = self.biped.stance_chain(knee_locked=False)
+        free = self.free_chain
         q, v, qa = self.S @ p, self.S @ w, self.S @ a
         return float((free.mass_matrix(q) @ qa + free.bias(q, v))[1])
+
+    @cached_property
+    def free_chain(self) -> PlanarChain:
+        """The pinned chain with the stance knee free (5 angles), for recovering Gamma1."""
+        return self.biped.stance_chain(knee_locked=False)
 
     def angles(self, p: Array) -> Array:
         """Five absolute angles q from reduced coordinates (last axis)."""
