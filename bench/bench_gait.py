@@ -19,7 +19,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.optimize import root
 
-from exo_core import fastflow
+from exo_core import fastds, fastflow
 from exo_core.double_support import solve_double_support
 from exo_core.gait import GaitSolver, GaitSpec
 from exo_core.model import Case
@@ -54,6 +54,7 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=15)
     args = ap.parse_args()
     fastflow.warmup()
+    fastds.warmup()
     model = ModelParams()
     base = GaitSpec(0.5, 0.45)
     print(f"{'case':6s} {'ours median [ms]':>17s} {'BVP [ms]':>9s} {'DS [ms]':>8s} {'baseline BVP [ms]':>18s}"
@@ -68,8 +69,9 @@ def bench_case(model: ModelParams, base: GaitSpec, case: Case, repeat: int) -> N
     assert ref.success, ref.message
     w_ref = ref.bvp.w0
     spec = replace(base, step_duration=0.455)  # neighbouring point: a real warm start
-    t_full, res = timed(lambda: solver.solve(spec, warm=w_ref), repeat)
-    t_bvp, bvp = timed(lambda: solver.solve_bvp(spec, warm=w_ref), repeat)
+    # warm start = the neighbouring solution (as the planner and the sweep have it)
+    t_full, res = timed(lambda: solver.solve(spec, warm=ref.bvp), repeat)
+    t_bvp, bvp = timed(lambda: solver.solve_bvp(spec, warm=ref.bvp), repeat)
     t_ds, _ = timed(lambda: solve_double_support(solver.biped, res.x_T, res.v_b, res.v_a), repeat)
     t_base, wb = timed(lambda: baseline_bvp(solver, spec, w_ref), max(1, repeat // 5))
     agree = float(np.abs(np.asarray(wb) - bvp.w0).max())

@@ -34,6 +34,8 @@ search over the feasible polytope followed by zooming and a local polish (see
 
 from __future__ import annotations
 
+import functools
+import itertools
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import Enum
@@ -41,7 +43,11 @@ from enum import Enum
 import numpy as np
 from scipy.optimize import linprog, minimize
 
+from . import fastds
 from .model import D_MATRIX, Array, Biped, Case
+
+#: Constraint violation still called feasible (N*s, rad/s).
+FEASIBILITY_TOL = 1e-9
 
 
 class DSStatus(Enum):
@@ -321,6 +327,24 @@ class DoubleSupportProblem:
         v2 = (np.abs(zt) - self.cap).max(axis=-1)
         return np.asarray(np.maximum(v1, v2))
 
+    def affine_terms(self) -> tuple[Array, Array, Array, Array, Array, Array]:
+        """The human terms of the energy as affine maps of the free parameters p (see fastds).
+
+        Returns (cI, BI, cb, Bb, ca, Ba): impulse ``cI + BI p``, joint rate before the jump
+        ``cb + Bb p`` and after it ``ca + Ba p``, one row per human joint term (h,) / (h, dof).
+        """
+        z0, N = self.z0, self.N
+        hm, hp = self.human_minus, self.human_plus
+        zero = np.zeros((len(hm), self.dof))
+        F_I = np.vstack([self.F_Im[hm], self.F_Ip[hp]])
+        cI, BI = F_I @ z0, F_I @ N
+        # before: constant theta^b at T^-, affine theta^+ at T^+; after: affine theta^-, constant theta^a
+        cb = np.concatenate([self.theta_b[hm], self.F_theta_plus[hp] @ z0])
+        Bb = np.vstack([zero, self.F_theta_plus[hp] @ N])
+        ca = np.concatenate([self.F_theta_minus[hm] @ z0, self.theta_a[hp]])
+        Ba = np.vstack([self.F_theta_minus[hm] @ N, np.zeros((len(hp), self.dof))])
+        return cI, BI, cb, Bb, ca, Ba
+
     def polytope(self) -> tuple[Array, Array]:
         """Feasible set in p as (Gp, gp) with Gp p <= gp (constraints and search box)."""
         n = self.layout.size
@@ -348,27 +372,20 @@ def minimise(prob: DoubleSupportProblem, warm: Array | None = None, grid: int | 
     """Global grid + zoom + polish minimisation of :meth:`DoubleSupportProblem.energy`."""
     d = prob.dof
     Gp, gp = prob.polytope()
-    lo = np.empty(d)
-    hi = np.empty(d)
-    for i in range(d):
-        for sgn, arr in ((1.0, lo), (-1.0, hi)):
-            c = np.zeros(d)
-            c[i] = sgn
-            res = linprog(c, A_ub=Gp, b_ub=gp, bounds=[(None, None)] * d, method="highs")
-            if res.status != 0:
-                return DSResult(False, DSStatus.INFEASIBLE,
-                                "no impulses satisfy the double-support constraints "
-                                f"({', '.join(sorted(set(prob.constraint_names)))})")
-            arr[i] = res.x[i]
+    bounds = _bounds(Gp, gp)
+    if bounds is None:
+        return DSResult(False, DSStatus.INFEASIBLE,
+                        "no impulses satisfy the double-support constraints "
+                        f"({', '.join(sorted(set(prob.constraint_names)))})")
+    lo, hi = bounds
+    terms = prob.affine_terms()
     evals = 0
 
     def feval(P: Array) -> Array:
         nonlocal evals
-        Z = prob.z_of(P)
-        W = prob.energy(Z)
-        viol = prob.violation(Z)
         evals += len(P)
-        return np.asarray(np.where(viol <= 1e-9, W, np.inf))
+        return np.asarray(fastds.energy_points(np.ascontiguousarray(P, dtype=float), *terms, Gp, gp,
+                                               FEASIBILITY_TOL))
 
     k = grid or (61 if d <= 2 else 23)
     axes = [np.linspace(lo[i], hi[i], k) for i in range(d)]
@@ -399,7 +416,7 @@ def minimise(prob: DoubleSupportProblem, warm: Array | None = None, grid: int | 
         p, w = _zoom(feval, s, step, zoom_rounds, d)
         if w < best_w:
             best_p, best_w = p, w
-    best_p, best_w = _polish(prob, best_p, best_w, Gp, gp)
+    best_p, best_w = _polish(prob, terms, best_p, best_w, Gp, gp)
     z = prob.z_of(best_p)
     return _result(prob, best_p, z, evals, lo, hi)
 
@@ -421,20 +438,51 @@ def _zoom(f: Callable[[Array], Array], p: Array, step: Array, rounds: int, d: in
     return best_p, best_w
 
 
-def _polish(prob: DoubleSupportProblem, p: Array, w: float, Gp: Array, gp: Array) -> tuple[Array, float]:
-    """Local SLSQP from p on the (piecewise smooth) energy; kept only if it improves."""
+def _polish(prob: DoubleSupportProblem, terms: tuple[Array, ...], p: Array, w: float, Gp: Array,
+            gp: Array) -> tuple[Array, float]:
+    """Local SLSQP from p on the (piecewise smooth) energy, with its analytic (sub)gradient; kept
+    only if it improves and stays feasible."""
     cons = [{"type": "ineq", "fun": lambda q: gp - Gp @ q, "jac": lambda q: -Gp}]
     try:
-        res = minimize(lambda q: float(prob.energy(prob.z_of(q))), p, method="SLSQP", constraints=cons,
-                       options={"maxiter": 100, "ftol": 1e-12})
+        res = minimize(lambda q: fastds.energy_and_gradient(np.asarray(q, float), *terms), p, jac=True,
+                       method="SLSQP", constraints=cons, options={"maxiter": 100, "ftol": 1e-12})
     except (ValueError, FloatingPointError):
         return p, w
     if res.x is not None and np.all(np.isfinite(res.x)):
         z = prob.z_of(res.x)
         wn = float(prob.energy(z))
-        if prob.violation(z) <= 1e-9 and wn < w:
+        if prob.violation(z) <= FEASIBILITY_TOL and wn < w:
             return np.asarray(res.x), wn
     return p, w
+
+
+@functools.lru_cache(maxsize=16)
+def _combinations(m: int, d: int) -> np.ndarray:
+    return np.array(list(itertools.combinations(range(m), d)), dtype=np.int64).reshape(-1, d)
+
+
+def _bounds(Gp: Array, gp: Array) -> tuple[Array, Array] | None:
+    """Bounding box of the feasible polytope in p; None when it is empty.
+
+    Up to 4 free parameters by enumerating the vertices (compiled); otherwise, or when the
+    enumeration finds no vertex (empty or degenerate set), by 2 dof linear programs.
+    """
+    m, d = Gp.shape
+    if d <= 4:
+        lo, hi, found = fastds.vertex_bounds(Gp, gp, _combinations(m, d), FEASIBILITY_TOL)
+        if found:
+            return np.asarray(lo), np.asarray(hi)
+    lo = np.empty(d)
+    hi = np.empty(d)
+    for i in range(d):
+        for sgn, arr in ((1.0, lo), (-1.0, hi)):
+            c = np.zeros(d)
+            c[i] = sgn
+            res = linprog(c, A_ub=Gp, b_ub=gp, bounds=[(None, None)] * d, method="highs")
+            if res.status != 0:
+                return None
+            arr[i] = res.x[i]
+    return lo, hi
 
 
 def _interior_point(Gp: Array, gp: Array) -> Array | None:

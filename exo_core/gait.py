@@ -68,6 +68,9 @@ class SolverOptions:
     newton_tol: float = param(1e-9, "shooting residual tolerance on the final angles", "rad", 1e-14, 1e-3)
     max_iterations: int = param(40, "Newton iterations per start", "", 1, 500)
     clearance_tolerance: float = param(0.0, "swing-foot penetration still called admissible", "m", 0.0, 0.05)
+    shooting_segments: int = param(4, "multiple-shooting segments of a warm-started BVP (1: single shooting)",
+                                   "", 1, 32)
+    jacobian_coarsening: int = param(8, "ratio of the shooting Jacobian's RK4 step to the flow's", "", 1, 64)
 
 
 #: Where the seeds of :meth:`GaitSolver.seeds` are known to reach the human-like branch (the paper's
@@ -152,6 +155,8 @@ class BVPResult:
     iterations: int = 0
     features: Features | None = None
     branches_seen: int = 0
+    spec: GaitSpec | None = None  # where it was solved
+    nodes: Array = field(default_factory=lambda: np.zeros((0, 0)))  # (M+1, 2n) states at t = kT/M
 
 
 @dataclass
@@ -207,6 +212,8 @@ class GaitSolver:
         f = model.foot
         self._consts = (ch.mu, ch.beta, ch.inertia, ch.g, ch.total_mass, f.heel, f.cop_end, f.ankle_height)
         self.last_w0: Array | None = None
+        self.last: BVPResult | None = None  # the last human-like solution (warm start of the next)
+        self._recorded: tuple[tuple[GaitSpec, bytes], Array] | None = None
 
     # -- boundary configurations ---------------------------------------------------------------
     def boundary(self, spec: GaitSpec) -> tuple[Array, Array, Array]:
@@ -219,8 +226,10 @@ class GaitSolver:
         return q0, q0[sel], qT[sel]
 
     def nsteps(self, T: float) -> int:
-        """RK4 steps for a single support of duration T."""
-        return max(20, int(math.ceil(T / self.options.max_step)))
+        """RK4 steps for a single support of duration T: a multiple of the shooting segments, so the
+        segments of :meth:`multiple_shooting` lie on the same grid as one whole integration."""
+        M = int(self.options.shooting_segments)
+        return M * max(math.ceil(20 / M), math.ceil(T / (self.options.max_step * M)))
 
     def seeds(self, spec: GaitSpec) -> list[Array]:
         """Initial rates to start Newton from, most human-like first (units alpha/T, see module doc)."""
@@ -239,10 +248,20 @@ class GaitSolver:
 
     # -- flow ------------------------------------------------------------------------------------
     def integrate(self, spec: GaitSpec, w0: Array, record: bool = False) -> Array:
-        """Final (or every) augmented state (p, pdot, W_ss) of the flow from the start of the step."""
+        """Final (1, 2n+1) or every (nsteps+1, 2n+1) augmented state (p, pdot, W_ss) of the flow from
+        the start of the step. The last recorded run is cached (features, trajectory and the
+        energy of one solution share it)."""
+        w0 = np.asarray(w0, float)
+        key = (spec, w0.tobytes())
+        if self._recorded is not None and self._recorded[0] == key:
+            states = self._recorded[1]
+            return states if record else states[-1:]
         _, p0, _ = self.boundary(spec)
-        return np.asarray(fastflow.integrate(p0, np.asarray(w0, float), spec.step_duration,
-                                             self.nsteps(spec.step_duration), *self._consts, True, record))
+        out = np.asarray(fastflow.integrate(p0, w0, spec.step_duration, self.nsteps(spec.step_duration),
+                                            *self._consts, True, record))
+        if record:
+            self._recorded = (key, out)
+        return out
 
     def residual_and_jacobian(self, spec: GaitSpec, w0: Array, eps: float = 1e-6) -> tuple[Array, Array]:
         """Shooting residual p(T) - p_T (n,) and its Jacobian d p(T) / d w0 (n, n)."""
@@ -281,6 +300,106 @@ class GaitSolver:
         res = float(np.abs(self.residual(spec, w)).max())
         return w, (res if np.isfinite(res) else float("inf")), int(getattr(sol, "njev", 0))
 
+    # -- multiple shooting (warm starts) --------------------------------------------------------
+    def node_states(self, spec: GaitSpec, w0: Array) -> Array:
+        """States (p, pdot) at the multiple-shooting nodes t = kT/M, k = 0..M, shape (M+1, 2n)."""
+        states = self.integrate(spec, w0, record=True)
+        k = self.nsteps(spec.step_duration) // self.options.shooting_segments
+        return np.asarray(states[::k, : 2 * self.dyn.n])
+
+    def warm_nodes(self, spec: GaitSpec, warm: BVPResult) -> Array:
+        """Initial guess of the nodes at ``spec`` from a neighbouring solution: the same motion at the
+        same fractions of the step, its rates rescaled by the ratio of the durations."""
+        assert warm.spec is not None
+        nodes = np.array(warm.nodes, float)
+        nodes[:, self.dyn.n:] *= warm.spec.step_duration / spec.step_duration
+        return nodes
+
+    def multiple_shooting(self, spec: GaitSpec, nodes: Array) -> tuple[Array, float, int]:
+        """Damped Newton on the multiple-shooting residual from the node guess (M+1, 2n).
+
+        Unknowns: the initial rates and the interior node states; equations: continuity at the
+        interior nodes and the final angles. The residual is integrated on the flow's grid; the
+        Jacobian (forward differences of each segment, block bidiagonal) on a grid
+        ``jacobian_coarsening`` times coarser, which costs a few per cent of the convergence rate
+        and saves most of the time. A last single-shooting step (with the chained segment
+        Jacobians) makes the whole-step residual, which is what is reported and checked, small.
+        Returns (w0*, |single-shooting residual|_inf, iterations).
+        """
+        n, M = self.dyn.n, self.options.shooting_segments
+        T = spec.step_duration
+        _, p0, pT = self.boundary(spec)
+        steps = self.nsteps(T) // M
+        coarse = max(2, steps // self.options.jacobian_coarsening)
+        times = np.linspace(0.0, T, M + 1)
+        m2 = 2 * n
+        X = np.concatenate([nodes[0, n:], nodes[1:M].ravel()])
+
+        def unpack(X: Array) -> Array:
+            Y0 = np.zeros((M, m2 + 1))
+            Y0[0, :n] = p0
+            Y0[0, n:m2] = X[:n]
+            Y0[1:, :m2] = X[n:].reshape(M - 1, m2)
+            return Y0
+
+        def residual(X: Array) -> Array:
+            Y0 = unpack(X)
+            ends, _ = fastflow.segments(Y0, times, steps, T, *self._consts, 1e-7, False)
+            return np.concatenate([(ends[:-1, :m2] - Y0[1:, :m2]).ravel(), ends[-1, :n] - pT])
+
+        def jacobian(X: Array) -> tuple[Array, Array]:
+            _, S = fastflow.segments(unpack(X), times, coarse, T, *self._consts, 1e-7, True)
+            J = np.zeros((len(X), len(X)))
+            J[:m2 if M > 1 else n, :n] = S[0][:m2 if M > 1 else n, n:m2]
+            for k in range(1, M):
+                rows = slice(m2 * k, m2 * (k + 1)) if k < M - 1 else slice(m2 * k, m2 * k + n)
+                J[rows, n + m2 * (k - 1): n + m2 * k] = S[k][: m2 if k < M - 1 else n, :m2]
+                J[m2 * (k - 1): m2 * k, n + m2 * (k - 1): n + m2 * k] -= np.eye(m2)
+            return J, S
+
+        R = residual(X)
+        norm = float(np.abs(R).max()) if np.all(np.isfinite(R)) else np.inf
+        it = 0
+        S: Array | None = None
+        tol = 1e-2 * self.options.newton_tol
+        while it < self.options.max_iterations and tol < norm < np.inf:
+            it += 1
+            J, S = jacobian(X)
+            try:
+                dX = np.linalg.solve(J, -R)
+            except np.linalg.LinAlgError:
+                break
+            lam, improved = 1.0, False
+            for _ in range(10):
+                Rn = residual(X + lam * dX)
+                nn = float(np.abs(Rn).max()) if np.all(np.isfinite(Rn)) else np.inf
+                if nn < norm:
+                    improved = True
+                    break
+                lam *= 0.5
+            if not improved:
+                break
+            X, R, norm = X + lam * dX, Rn, nn
+        w = X[:n].copy()
+        if S is None or not np.isfinite(norm):
+            return w, float("inf"), it
+        # single-shooting polish: d p(T) / d w0 is the product of the segment sensitivities
+        Jss = S[0][:m2, n:m2]
+        for k in range(1, M):
+            Jss = S[k][:m2, :m2] @ Jss
+        Jss = Jss[:n]
+        res = self.residual(spec, w)
+        for _ in range(3):
+            if not np.all(np.isfinite(res)) or float(np.abs(res).max()) < tol:
+                break
+            w_new = w - np.linalg.solve(Jss, res)
+            res_new = self.residual(spec, w_new)
+            if not np.all(np.isfinite(res_new)) or np.abs(res_new).max() >= np.abs(res).max():
+                break
+            w, res = w_new, res_new
+        r = float(np.abs(res).max())
+        return w, (r if np.isfinite(r) else float("inf")), it
+
     def features(self, spec: GaitSpec, w0: Array) -> Features:
         """Features of the motion from ``w0`` (see :class:`Features`)."""
         states = self.integrate(spec, w0, record=True)
@@ -295,14 +414,13 @@ class GaitSolver:
         start = self.solve_bvp(replace(spec, step_length=L0, step_duration=T0), continuation=False)
         if not start.success:
             return None
-        w, s, ds = start.w0, 0.0, 0.01 / max(abs(spec.step_length - L0), abs(spec.step_duration - T0))
-        feat = start.features
+        prev, s, ds = start, 0.0, 0.01 / max(abs(spec.step_length - L0), abs(spec.step_duration - T0))
         res, it = start.residual, 0
         while s < 1.0:
             s_try = min(1.0, s + ds)
             sub = replace(spec, step_length=L0 + s_try * (spec.step_length - L0),
                           step_duration=T0 + s_try * (spec.step_duration - T0))
-            w_try, res_try, it = self.newton(sub, w)
+            w_try, res_try, it = self.multiple_shooting(sub, self.warm_nodes(sub, prev))
             if res_try < self.options.newton_tol:
                 feat = self.features(sub, w_try)
                 ok, why = feat.human_like()
@@ -310,8 +428,11 @@ class GaitSolver:
                     return BVPResult(False, BVPStatus.NOT_HUMAN_LIKE,
                                      f"the human-like branch followed from L = {L0:g} m, T = {T0:g} s stops "
                                      f"being human-like at L = {sub.step_length:.4f} m, "
-                                     f"T = {sub.step_duration:.4f} s ({why})", w_try, res_try, it, feat, 1)
-                w, s, res = w_try, s_try, res_try
+                                     f"T = {sub.step_duration:.4f} s ({why})", w_try, res_try, it, feat, 1,
+                                     sub)
+                prev = BVPResult(True, BVPStatus.CONVERGED, "", w_try, res_try, it, feat, 1, sub,
+                                 self.node_states(sub, w_try))
+                s, res = s_try, res_try
                 ds *= 1.5
             else:
                 ds *= 0.5
@@ -320,18 +441,51 @@ class GaitSolver:
                     return BVPResult(False, BVPStatus.NOT_CONVERGED,
                                      f"the human-like branch from L = {L0:g} m, T = {T0:g} s cannot be "
                                      f"followed past L = {Ls:.4f} m, T = {Ts:.4f} s (a fold or a "
-                                     "singular shooting Jacobian)", w, res, it, feat, 1)
-        self.last_w0 = w
-        return BVPResult(True, BVPStatus.CONVERGED,
-                         f"converged on the human-like branch (continuation from L = {L0:g} m, T = {T0:g} s)",
-                         w, res, it, feat, 1)
+                                     "singular shooting Jacobian)", prev.w0, res, it, prev.features, 1, spec)
+        assert prev.features is not None
+        return self._converged(spec, prev.w0, res, it, prev.features, 1,
+                               f" (continuation from L = {L0:g} m, T = {T0:g} s)")
 
-    def solve_bvp(self, spec: GaitSpec, warm: Array | None = None, continuation: bool = True) -> BVPResult:
-        """Find the human-like solution of the single-support BVP (see module docstring)."""
+    def _converged(self, spec: GaitSpec, w: Array, res: float, it: int, feat: Features, seen: int,
+                   how: str) -> BVPResult:
+        """The human-like solution as a result; remembered as the next warm start."""
+        out = BVPResult(True, BVPStatus.CONVERGED, f"converged on the human-like branch{how}", w, res, it,
+                        feat, seen, spec, self.node_states(spec, w))
+        self.last_w0, self.last = w, out
+        return out
+
+    def _warm_guess(self, spec: GaitSpec, warm: Array | BVPResult) -> Array | None:
+        """Multiple-shooting nodes from a warm start (a neighbouring solution, or initial rates)."""
+        M = self.options.shooting_segments
+        if isinstance(warm, BVPResult):
+            if warm.spec is not None and warm.nodes.shape == (M + 1, 2 * self.dyn.n):
+                return self.warm_nodes(spec, warm)
+            warm = warm.w0
+        w = np.asarray(warm, float)
+        if w.shape != (self.dyn.n,):
+            raise ParameterError(f"warm must hold {self.dyn.n} initial rates for this case, "
+                                 f"got shape {w.shape}.")
+        nodes = self.node_states(spec, w)
+        return nodes if np.all(np.isfinite(nodes)) else None
+
+    def solve_bvp(self, spec: GaitSpec, warm: Array | BVPResult | None = None,
+                  continuation: bool = True) -> BVPResult:
+        """Find the human-like solution of the single-support BVP (see module docstring).
+
+        ``warm``: a neighbouring :class:`BVPResult` (best: its whole motion seeds multiple
+        shooting) or initial rates (n,). A warm start is accepted only if it stays human-like.
+        """
         spec.validate_for(self.model)
         starts: list[Array] = []
         if warm is not None:
-            starts.append(np.asarray(warm, float))
+            nodes = self._warm_guess(spec, warm)
+            if nodes is not None:
+                w, res, it = self.multiple_shooting(spec, nodes)
+                if res < self.options.newton_tol and np.all(np.isfinite(w)):
+                    feat = self.features(spec, w)
+                    if feat.human_like()[0]:
+                        return self._converged(spec, w, res, it, feat, 1, " (multiple shooting, warm start)")
+            starts.append(np.asarray(warm.w0 if isinstance(warm, BVPResult) else warm, float))
         starts += self.seeds(spec)
         seen: list[Array] = []
         other: BVPResult | None = None
@@ -345,13 +499,11 @@ class GaitSolver:
             feat = self.features(spec, w)
             ok, why = feat.human_like()
             if ok:
-                self.last_w0 = w
-                return BVPResult(True, BVPStatus.CONVERGED, "converged on the human-like branch", w, res, it,
-                                 feat, len(seen))
+                return self._converged(spec, w, res, it, feat, len(seen), "")
             if other is None:
                 other = BVPResult(False, BVPStatus.NOT_HUMAN_LIKE,
                                   f"the boundary-value problem converged only on a branch that is not "
-                                  f"human-like ({why})", w, res, it, feat, len(seen))
+                                  f"human-like ({why})", w, res, it, feat, len(seen), spec)
         if continuation and (spec.step_length, spec.step_duration) != REFERENCE_POINT:
             cont = self._continue_from_reference(spec)
             if cont is not None and (cont.success or other is None):
@@ -361,7 +513,7 @@ class GaitSolver:
             return other
         return BVPResult(False, BVPStatus.NOT_CONVERGED,
                          f"the boundary-value problem did not converge at L = {spec.step_length:g} m, "
-                         f"T = {spec.step_duration:g} s from any of {len(starts)} starts")
+                         f"T = {spec.step_duration:g} s from any of {len(starts)} starts", spec=spec)
 
     # -- a-posteriori quantities -------------------------------------------------------------
     def trajectory(self, spec: GaitSpec, w0: Array, samples: int = 201) -> Trajectory:
@@ -373,18 +525,11 @@ class GaitSolver:
         T = spec.step_duration
         t = idx * (T / N)
         P, W = states[idx, :n], states[idx, n:2 * n]
-        K = len(idx)
-        r = np.empty((K, 2))
-        g5 = np.empty(K)
-        g1 = np.zeros(K)
-        clear = np.empty(K)
-        for k in range(K):
-            a, r[k], g5[k] = self.dyn.accel(float(t[k]), P[k], W[k], T)
-            g1[k] = self.dyn.brake_torque(P[k], W[k], a)
+        a, r, g5 = fastflow.sample(t, np.ascontiguousarray(P), np.ascontiguousarray(W), T, *self._consts)
+        g1 = self.dyn.brake_torques(P, W, a)
         q = self.dyn.angles(P)
         qd = self.dyn.angles(W)
-        for k in range(K):
-            clear[k] = self.dyn.swing_ankle(q[k])[1] - self.model.foot.ankle_height
+        clear = self.dyn.swing_ankle(q.T)[1] - self.model.foot.ankle_height
         cop = cop_abscissa(t / T, self.model.foot.heel, self.model.foot.cop_end)
         return Trajectory(t, q, qd, r, g5, g1, clear, np.asarray(cop))
 
@@ -416,10 +561,10 @@ class GaitSolver:
         return out
 
     # -- whole gait ------------------------------------------------------------------------------
-    def solve(self, spec: GaitSpec, warm: Array | None = None) -> GaitResult:
+    def solve(self, spec: GaitSpec, warm: Array | BVPResult | None = None) -> GaitResult:
         """BVP + checks + double support + energy for this case at ``spec``."""
         spec.validate_for(self.model)
-        bvp = self.solve_bvp(spec, warm if warm is not None else self.last_w0)
+        bvp = self.solve_bvp(spec, warm if warm is not None else self.last)
         if not bvp.success:
             return GaitResult(self.case, spec, False, GaitStatus.BVP_FAILED, bvp.message, bvp)
         w0 = bvp.w0

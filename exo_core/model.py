@@ -349,8 +349,10 @@ class Biped:
         return S
 
     def hip_from_stance(self, q: Array, ankle: Array | None = None) -> Array:
-        """Hip position for angles q (5,) with the stance ankle at ``ankle`` (default (0, l_y))."""
-        base = np.array([0.0, self.model.foot.ankle_height]) if ankle is None else ankle
+        """Hip position (2,) + q.shape[1:] for angles q (5,) or (5, K) with the stance ankle at ``ankle``
+        (default (0, l_y))."""
+        base = np.array([0.0, self.model.foot.ankle_height]) if ankle is None else np.asarray(ankle)
+        base = base.reshape((2,) + (1,) * (np.ndim(q) - 1))
         return np.asarray(base + self.l_shin * up(q[Q1]) + self.l_thigh * up(q[Q2]))
 
     def hip_velocity_from_stance(self, q: Array, w: Array) -> Array:

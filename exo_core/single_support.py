@@ -119,6 +119,19 @@ class StanceDynamics:
         q, v, qa = self.S @ p, self.S @ w, self.S @ a
         return float((free.mass_matrix(q) @ qa + free.bias(q, v))[1])
 
+    def brake_torques(self, P: Array, W: Array, A: Array) -> Array:
+        """:meth:`brake_torque` at K samples: P, W, A (K, n) -> (K,), N*m (zeros alone)."""
+        P = np.atleast_2d(P)
+        if not self.knee_locked:
+            return np.zeros(len(P))
+        free = self.free_chain
+        Q, V, QA = P @ self.S.T, W @ self.S.T, A @ self.S.T
+        d1 = Q[:, 1:2] - Q  # (K, 5): q_thigh - q_j, row 1 of the free chain's equations
+        row = free.mu[1] * np.cos(d1)
+        row[:, 1] += free.inertia[1]
+        return np.asarray((row * QA).sum(axis=1) + (free.mu[1] * np.sin(d1) * V**2).sum(axis=1)
+                          - free.g * free.beta[1] * np.sin(Q[:, 1]))
+
     @cached_property
     def free_chain(self) -> PlanarChain:
         """The pinned chain with the stance knee free (5 angles), for recovering Gamma1."""
@@ -129,7 +142,7 @@ class StanceDynamics:
         return np.asarray(np.tensordot(p, self.S.T, axes=([-1], [0])))
 
     def swing_ankle(self, q: Array) -> Array:
-        """Swing-ankle position (2,) with the stance ankle at (0, l_y)."""
+        """Swing-ankle position (2,) + q.shape[1:] for q (5,) or (5, K), stance ankle at (0, l_y)."""
         b = self.biped
         hip = b.hip_from_stance(q)
         return np.asarray(hip - b.l_thigh * up(q[2]) - b.l_shin * up(q[3]))

@@ -28,8 +28,17 @@ from pathlib import Path
 from typing import Any
 
 from .errors import ExoError
-from .gait import REFERENCE_POINT, Comparison, GaitResult, GaitSolver, GaitSpec, SolverOptions, compare
-from .model import Array, Case
+from .gait import (
+    REFERENCE_POINT,
+    BVPResult,
+    Comparison,
+    GaitResult,
+    GaitSolver,
+    GaitSpec,
+    SolverOptions,
+    compare,
+)
+from .model import Case
 from .params import ModelParams
 
 #: A sweep: name ("T" or "L") -> ordered (step_length, step_duration) points.
@@ -114,7 +123,7 @@ def _chain_order(points: Sequence[tuple[float, float]]) -> tuple[int, list[int],
 
 
 def _solve_point(solver: GaitSolver, case: str, sweep: str, L: float, T: float,
-                 warm: Array | None) -> tuple[SweepPoint, Array | None]:
+                 warm: BVPResult | None) -> tuple[SweepPoint, BVPResult | None]:
     """Solve one point; returns its row and the warm start for the next point of the chain."""
     spec = GaitSpec(step_length=L, step_duration=T)
     try:
@@ -125,7 +134,7 @@ def _solve_point(solver: GaitSolver, case: str, sweep: str, L: float, T: float,
         row = SweepPoint(case, sweep, L, T, NAN, NAN, NAN, "error", "error", False, NAN, NAN, NAN, NAN,
                          f"solver raised {type(exc).__name__}: {exc}")
         return row, warm
-    nxt = res.bvp.w0.copy() if res.bvp.success else warm
+    nxt = res.bvp if res.bvp.success else warm
     return point_from_result(case, sweep, res), nxt
 
 
@@ -142,12 +151,12 @@ def _run_chain(model: ModelParams, options: SolverOptions | None, case: str, swe
     c = Case(case)
     start, upward, downward = _chain_order(points)
     out: dict[int, SweepPoint] = {}
-    row, ref_w0 = _solve_point(GaitSolver(model, c, options), case, sweep, *points[start], None)
+    row, ref_bvp = _solve_point(GaitSolver(model, c, options), case, sweep, *points[start], None)
     out[start] = row
     tick()
     for direction in (upward, downward):
         solver = GaitSolver(model, c, options)  # fresh per direction: depends only on the reference
-        warm = ref_w0
+        warm = ref_bvp
         for i in direction:
             out[i], warm = _solve_point(solver, case, sweep, *points[i], warm)
             tick()
