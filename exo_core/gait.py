@@ -315,47 +315,65 @@ class GaitSolver:
         nodes[:, self.dyn.n:] *= warm.spec.step_duration / spec.step_duration
         return nodes
 
+    def _segments(self, spec: GaitSpec, X: Array, coarse: bool) -> tuple[Array, Array, Array]:
+        """(node states Y0 (M, 2n+1), segment ends (M, 2n+1), sensitivities (M, 2n+1, 2n) if coarse)."""
+        n, M = self.dyn.n, self.options.shooting_segments
+        T = spec.step_duration
+        _, p0, _ = self.boundary(spec)
+        steps = self.nsteps(T) // M
+        Y0 = np.zeros((M, 2 * n + 1))
+        Y0[0, :n] = p0
+        Y0[0, n:2 * n] = X[:n]
+        Y0[1:, :2 * n] = X[n:].reshape(M - 1, 2 * n)
+        if coarse:
+            steps = max(2, steps // self.options.jacobian_coarsening)
+        ends, S = fastflow.segments(Y0, np.linspace(0.0, T, M + 1), steps, T, *self._consts, 1e-7, coarse)
+        return Y0, ends, S
+
+    def shooting_unknowns(self, nodes: Array) -> Array:
+        """Multiple-shooting unknowns from node states (M+1, 2n): initial rates, interior nodes."""
+        n, M = self.dyn.n, self.options.shooting_segments
+        return np.concatenate([nodes[0, n:2 * n], nodes[1:M].ravel()])
+
+    def shooting_residual(self, spec: GaitSpec, X: Array) -> Array:
+        """Continuity at the interior nodes (2n each) and the final angles (n), on the flow's grid."""
+        n = self.dyn.n
+        _, _, pT = self.boundary(spec)
+        Y0, ends, _ = self._segments(spec, X, coarse=False)
+        return np.concatenate([(ends[:-1, :2 * n] - Y0[1:, :2 * n]).ravel(), ends[-1, :n] - pT])
+
+    def shooting_jacobian(self, spec: GaitSpec, X: Array) -> tuple[Array, Array]:
+        """Jacobian of :meth:`shooting_residual` (block bidiagonal, forward differences on the coarse
+        grid) and the segment sensitivities S (M, 2n+1, 2n)."""
+        n, M = self.dyn.n, self.options.shooting_segments
+        m2 = 2 * n
+        _, _, S = self._segments(spec, X, coarse=True)
+        J = np.zeros((len(X), len(X)))
+        first = m2 if M > 1 else n
+        J[:first, :n] = S[0][:first, n:m2]
+        for k in range(1, M):
+            rows = m2 if k < M - 1 else n
+            J[m2 * k: m2 * k + rows, n + m2 * (k - 1): n + m2 * k] = S[k][:rows, :m2]
+            J[m2 * (k - 1): m2 * k, n + m2 * (k - 1): n + m2 * k] -= np.eye(m2)
+        return J, S
+
     def multiple_shooting(self, spec: GaitSpec, nodes: Array) -> tuple[Array, float, int]:
         """Damped Newton on the multiple-shooting residual from the node guess (M+1, 2n).
 
         Unknowns: the initial rates and the interior node states; equations: continuity at the
-        interior nodes and the final angles. The residual is integrated on the flow's grid; the
-        Jacobian (forward differences of each segment, block bidiagonal) on a grid
-        ``jacobian_coarsening`` times coarser, which costs a few per cent of the convergence rate
-        and saves most of the time. A last single-shooting step (with the chained segment
-        Jacobians) makes the whole-step residual, which is what is reported and checked, small.
-        Returns (w0*, |single-shooting residual|_inf, iterations).
+        interior nodes and the final angles (:meth:`shooting_residual`, on the flow's grid, so a
+        root is exactly a root of the single-shooting problem). The Jacobian
+        (:meth:`shooting_jacobian`) is computed on a grid ``jacobian_coarsening`` times coarser,
+        which costs a little convergence rate and saves most of the time. A last single-shooting
+        step (with the chained segment Jacobians) makes the whole-step residual, which is what is
+        reported and checked, small. Returns (w0*, |single-shooting residual|_inf, iterations).
         """
         n, M = self.dyn.n, self.options.shooting_segments
-        T = spec.step_duration
-        _, p0, pT = self.boundary(spec)
-        steps = self.nsteps(T) // M
-        coarse = max(2, steps // self.options.jacobian_coarsening)
-        times = np.linspace(0.0, T, M + 1)
         m2 = 2 * n
-        X = np.concatenate([nodes[0, n:], nodes[1:M].ravel()])
-
-        def unpack(X: Array) -> Array:
-            Y0 = np.zeros((M, m2 + 1))
-            Y0[0, :n] = p0
-            Y0[0, n:m2] = X[:n]
-            Y0[1:, :m2] = X[n:].reshape(M - 1, m2)
-            return Y0
+        X = self.shooting_unknowns(nodes)
 
         def residual(X: Array) -> Array:
-            Y0 = unpack(X)
-            ends, _ = fastflow.segments(Y0, times, steps, T, *self._consts, 1e-7, False)
-            return np.concatenate([(ends[:-1, :m2] - Y0[1:, :m2]).ravel(), ends[-1, :n] - pT])
-
-        def jacobian(X: Array) -> tuple[Array, Array]:
-            _, S = fastflow.segments(unpack(X), times, coarse, T, *self._consts, 1e-7, True)
-            J = np.zeros((len(X), len(X)))
-            J[:m2 if M > 1 else n, :n] = S[0][:m2 if M > 1 else n, n:m2]
-            for k in range(1, M):
-                rows = slice(m2 * k, m2 * (k + 1)) if k < M - 1 else slice(m2 * k, m2 * k + n)
-                J[rows, n + m2 * (k - 1): n + m2 * k] = S[k][: m2 if k < M - 1 else n, :m2]
-                J[m2 * (k - 1): m2 * k, n + m2 * (k - 1): n + m2 * k] -= np.eye(m2)
-            return J, S
+            return self.shooting_residual(spec, X)
 
         R = residual(X)
         norm = float(np.abs(R).max()) if np.all(np.isfinite(R)) else np.inf
@@ -364,7 +382,7 @@ class GaitSolver:
         tol = 1e-2 * self.options.newton_tol
         while it < self.options.max_iterations and tol < norm < np.inf:
             it += 1
-            J, S = jacobian(X)
+            J, S = self.shooting_jacobian(spec, X)
             try:
                 dX = np.linalg.solve(J, -R)
             except np.linalg.LinAlgError:
