@@ -404,14 +404,17 @@ class _Step:
 
     def check_stale(self) -> None:
         timeout = self.c.stale_timeout
+        stale = []
         for leg, fs in self.feet.items():
             ref = fs.last_rx if fs.last_rx is not None else self.started
             gap = self.now - ref
             if gap > timeout + EPS:
                 since = "since the start" if fs.last_rx is None else f"for {gap:.3f} s"
+                stale.append((leg, f"{leg.value} foot: no valid contact data {since}"))
                 self.feet[leg] = fs.reset()
-                self.fault(Fault.STALE, f"{leg.value} foot: no valid contact data {since} "
-                           f"(stale_timeout {timeout:g} s).", leg)
+        if stale:
+            self.fault(Fault.STALE, "; ".join(text for _, text in stale) + f" (stale_timeout {timeout:g} s).",
+                       stale[0][0] if len(stale) == 1 else None)
 
     def sample(self, s: FootSample) -> None:
         """Validate one sample, update its foot's filter, then the phase."""
