@@ -11,6 +11,7 @@ import math
 import sys
 from typing import Any, NoReturn
 
+from exo_cli.run_command import add_run_parser
 from exo_cli.study_commands import add_study_parsers
 from exo_core.errors import ExoError
 from exo_core.gait import Comparison, GaitResult, GaitSolver, GaitSpec, SolverOptions
@@ -191,6 +192,7 @@ def build_parser() -> Parser:
     s.add_argument("--json", action="store_true", help="print one JSON object (entries 'alone', 'exo')")
     s.set_defaults(func=cmd_solve)
     add_study_parsers(sub)
+    add_run_parser(sub)
     return parser
 
 
