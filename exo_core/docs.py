@@ -1,0 +1,128 @@
+"""Describe config tables (see :mod:`exo_core.config`) as typed parameters, and render them as Markdown.
+
+:func:`leaves` flattens a config dataclass into its leaf fields with the ROS 2 parameter type each maps
+to; ``exo_nodes.parameters`` declares node parameters from the same list and
+:func:`parameter_table_markdown` writes the ``msgs_doc`` tables from it, so the two cannot drift apart.
+
+Type mapping (ROS 2 parameter types): ``float`` -> ``double``, ``int`` -> ``integer``, ``bool`` -> ``bool``,
+``str`` -> ``string``, an :class:`~enum.Enum` -> ``string`` holding one of the member values, a nested
+config dataclass -> its fields under ``<field>.``. ``float | None`` (default ``None``) is an *optional*
+``double``: left unset, it means ``None`` (e.g. "no friction cone"); NaN is never accepted as a value.
+Pure Python, no ROS imports.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import types
+import typing
+from dataclasses import dataclass
+from enum import Enum
+from typing import Any
+
+from .config import ParamSpec
+
+_KINDS: dict[type, str] = {bool: "bool", int: "integer", float: "double", str: "string"}
+
+
+@dataclass(frozen=True)
+class Leaf:
+    """One leaf field of a config table, as a typed parameter."""
+
+    name: str  # dotted path with the prefix, e.g. "solver.max_step"
+    spec: ParamSpec
+    default: Any  # the value in the config object described (an Enum member, None, a number...)
+    kind: str  # "double", "integer", "bool" or "string"
+    enum: type[Enum] | None = None  # the Enum class when the field is one (kind "string")
+    optional: bool = False  # None is allowed (the parameter may be left unset)
+
+    def range_text(self, with_unit: bool = True) -> str:
+        """What values are allowed, e.g. ``(0, 2] m``, ``one of: hip, trunk_axis``, ``true or false``."""
+        if self.enum is not None:
+            return "one of: " + ", ".join(str(m.value) for m in self.enum)
+        if self.kind == "bool":
+            return "true or false"
+        if self.kind == "string":
+            return "any string"
+        spec = self.spec if with_unit else dataclasses.replace(self.spec, unit="")
+        return spec.range_text() + (" or unset" if self.optional else "")
+
+    def description(self) -> str:
+        """One line: the doc, the unit and the allowed values."""
+        unit = f" [{self.spec.unit}]" if self.spec.unit else ""
+        return f"{self.spec.doc}{unit}; allowed: {self.range_text(with_unit=False)}"
+
+    def default_text(self) -> str:
+        """The default as written in a parameter file (``unset`` for None)."""
+        return format_value(self.default)
+
+
+def format_value(value: Any) -> str:
+    """A config value as text: enums by value, booleans lower case, floats with ``g``, None as ``unset``."""
+    if value is None:
+        return "unset"
+    if isinstance(value, Enum):
+        return str(value.value)
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return f"{value:g}"
+    return str(value)
+
+
+def _unwrap_optional(hint: Any) -> tuple[Any, bool]:
+    """``X | None`` -> ``(X, True)``; anything else -> ``(hint, False)``."""
+    if typing.get_origin(hint) in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(hint) if a is not type(None)]
+        if len(args) == 1 and len(typing.get_args(hint)) == 2:
+            return args[0], True
+    return hint, False
+
+
+def leaves(config: Any, prefix: str = "") -> list[Leaf]:
+    """The leaf fields of config class or instance ``config``, nested configs flattened with dots.
+
+    ``prefix`` (``"solver"`` or ``"solver."``) is put in front of every name.
+
+    Defaults come from ``config`` itself when it is an instance, else from ``config()``.
+    Raises :class:`TypeError` for a field without a :class:`ParamSpec` (declare it with ``param``)
+    or of a type that has no parameter type.
+    """
+    if prefix and not prefix.endswith("."):
+        prefix += "."
+    obj = config() if isinstance(config, type) else config
+    cls = type(obj)
+    if not dataclasses.is_dataclass(cls):
+        raise TypeError(f"{cls.__name__} is not a config dataclass")
+    hints = typing.get_type_hints(cls)
+    out: list[Leaf] = []
+    for f in dataclasses.fields(cls):
+        name = f"{prefix}{f.name}"
+        spec = f.metadata.get("spec")
+        if not isinstance(spec, ParamSpec):
+            raise TypeError(f"{cls.__name__}.{f.name} has no ParamSpec (declare it with config.param)")
+        value = getattr(obj, f.name)
+        hint, optional = _unwrap_optional(hints.get(f.name, type(value)))
+        if dataclasses.is_dataclass(value) and not isinstance(value, type):
+            out.extend(leaves(value, name + "."))
+        elif isinstance(hint, type) and issubclass(hint, Enum):
+            out.append(Leaf(name, spec, value, "string", enum=hint, optional=optional))
+        elif hint in _KINDS:
+            out.append(Leaf(name, spec, value, _KINDS[hint], optional=optional))
+        else:
+            raise TypeError(f"{cls.__name__}.{f.name}: type {hint!r} has no parameter type")
+    return out
+
+
+def _cell(text: str) -> str:
+    return text.replace("|", r"\|").replace("\n", " ")
+
+
+def parameter_table_markdown(config_cls: Any, prefix: str = "") -> str:
+    """A Markdown table of the parameters of a config class: name, type, default, unit, range, description."""
+    rows = ["| name | type | default | unit | range | description |", "| --- | --- | --- | --- | --- | --- |"]
+    for leaf in leaves(config_cls, prefix):
+        cells = [f"`{leaf.name}`", leaf.kind, f"`{leaf.default_text()}`", leaf.spec.unit or "—",
+                 leaf.range_text(with_unit=False), leaf.spec.doc]
+        rows.append("| " + " | ".join(_cell(c) for c in cells) + " |")
+    return "\n".join(rows) + "\n"
