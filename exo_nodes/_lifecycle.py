@@ -1,0 +1,217 @@
+"""What every node of the suite shares: the ``main()`` loop, signals, a final fail-safe message, autostart.
+
+A node module ends with::
+
+    def main(args: list[str] | None = None) -> int:
+        return run_node(BrakeLogic, args)
+
+    if __name__ == "__main__":
+        sys.exit(main())
+
+:func:`run_node` does what the Jazzy ``demo_nodes_py`` mains do (``rclpy.init(args=...)``, spin, catch
+``KeyboardInterrupt``/``ExternalShutdownException``, ``destroy_node()``, ``rclpy.try_shutdown()``) plus what a
+brake controller needs on top. Findings about rclpy 7.1 (Jazzy) behind the choices:
+
+* rclpy's own SIGINT/SIGTERM handlers shut the context down *before* any user code runs, so nothing can be
+  published afterwards ("publisher's context is invalid"). run_node therefore initialises rclpy with
+  ``SignalHandlerOptions.NO`` and installs Python handlers for SIGINT and SIGTERM that only ask the loop to
+  stop; the context stays valid until the node's :meth:`ExoLifecycleNode.on_exit` has published its safe
+  command. A second signal during the cleanup exits at once (status 128 + signal number).
+* The executor spins in a worker thread; the main thread waits for a signal (Python runs signal handlers in
+  the main thread only, and a thread blocked in ``rcl_wait`` would not run them). Cleanup order:
+  ``executor.shutdown()``, join the thread (``Executor.shutdown`` in rclpy 7.1 does *not* wait for a running
+  callback), ``on_exit``, the lifecycle ``shutdown`` transition, a short flush, ``destroy_node()``,
+  ``rclpy.try_shutdown()``. The flush waits at most :data:`FLUSH_TIMEOUT` for reliable messages to be
+  acknowledged (``wait_for_all_acked``). With rmw_fastrtps' default synchronous publication the message
+  has been sent when ``publish()`` returns, but readers acknowledge only on the writer's periodic heartbeat,
+  so a longer wait would mostly delay the exit (measured: still unacknowledged after 0.5 s although
+  received); the wait matters under ``RMW_FASTRTPS_PUBLICATION_MODE=ASYNCHRONOUS``.
+* An exception in a callback ends the spin thread: the node still gets ``on_exit("error")``, then the
+  traceback is printed and the exit status is 1. A bad start-up parameter (an ``ExoError``) is one line
+  on stderr and status 2, like the ``exo`` command.
+* ``rclpy.lifecycle.LifecycleNode`` swallows exceptions raised in transition callbacks (the transition just
+  returns ERROR, nothing is logged); :class:`ExoLifecycleNode` logs them with the traceback.
+* A ``LifecyclePublisher`` drops ``publish()`` silently unless the node is active, and is only enabled when
+  ``on_activate`` calls ``super().on_activate(state)``. Fail-safe output that must go out in every state
+  (and in ``on_exit``) needs a plain publisher (``create_publisher``).
+* rclpy runs no lifecycle transition on exit (``destroy_node`` leaves the state as it is); run_node triggers
+  ``shutdown`` so ``on_shutdown`` runs and lifecycle managers see the node finalize.
+
+``autostart`` (bool parameter, default false, read-only): configure and activate right after start, as
+``ros2 lifecycle set NODE configure`` then ``activate`` would; otherwise the node waits, unconfigured,
+for ``/<node>/change_state``.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import threading
+import traceback
+from collections.abc import Callable
+from types import FrameType
+from typing import Any
+
+import rclpy
+from lifecycle_msgs.msg import State
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.duration import Duration
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
+from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
+
+from exo_core.errors import ExoError
+
+AUTOSTART = "autostart"
+FLUSH_TIMEOUT = 0.1  # s: longest wait for subscribers to acknowledge the last reliable messages (see above)
+JOIN_TIMEOUT = 2.0  # s: longest wait for a running callback before on_exit runs anyway
+
+
+class ExoLifecycleNode(LifecycleNode):
+    """A lifecycle node that logs failing transitions and has an exit hook.
+
+    Subclasses override ``on_configure`` etc. as with ``rclpy.lifecycle.Node`` (call ``super()`` in
+    ``on_activate``/``on_deactivate`` if they use lifecycle publishers) and :meth:`on_exit`.
+    """
+
+    def __init__(self, node_name: str, **kwargs: Any) -> None:
+        super().__init__(node_name, **kwargs)
+        self._callbacks = {state_id: self._logged(cb) for state_id, cb in self._callbacks.items()}
+
+    def _logged(self, cb: Callable[[LifecycleState], TransitionCallbackReturn]) -> Callable[
+            [LifecycleState], TransitionCallbackReturn]:
+        def run(state: LifecycleState) -> TransitionCallbackReturn:
+            try:
+                return cb(state)
+            except Exception:
+                self.get_logger().error(f"{cb.__name__} raised (transition fails with ERROR):\n"
+                                        + traceback.format_exc().rstrip())
+                raise
+        run.__name__ = cb.__name__
+        return run
+
+    @property
+    def lifecycle_state(self) -> str:
+        """The current state's label: ``unconfigured``, ``inactive``, ``active``, ``finalized``, or a
+        transition state such as ``activating``."""
+        label: str = self._state_machine.current_state[1]
+        return label
+
+    @property
+    def is_active(self) -> bool:
+        """True in the ``active`` state only (everything else is fail-safe)."""
+        return bool(self._state_machine.current_state[0] == State.PRIMARY_STATE_ACTIVE)
+
+    def on_exit(self, reason: str) -> None:
+        """Called once when the process stops (``reason``: ``SIGINT``, ``SIGTERM``, ``error`` or
+        ``shutdown``), after the executor stopped and before the lifecycle ``shutdown`` transition, with the
+        context still valid: publish the final fail-safe command here. Default: nothing."""
+
+
+def autostart(node: Node) -> bool:
+    """Configure and activate a lifecycle node if its ``autostart`` parameter is true; True if active."""
+    if not isinstance(node, LifecycleNode):
+        return False
+    if not node.has_parameter(AUTOSTART):
+        node.declare_parameter(AUTOSTART, False, ParameterDescriptor(
+            description="configure and activate right after start; allowed: true or false", read_only=True))
+    if not node.get_parameter(AUTOSTART).value:
+        return False
+    for step in (node.trigger_configure, node.trigger_activate):
+        result = step()
+        if result != TransitionCallbackReturn.SUCCESS:
+            node.get_logger().error(f"autostart: {step.__name__.removeprefix('trigger_')} returned "
+                                    f"{result.to_label()}; staying in the state reached")
+            return False
+    return True
+
+
+class _Stop:
+    """Set by the signal handlers, or by the spin thread when it ends."""
+
+    def __init__(self) -> None:
+        self.event = threading.Event()
+        self.reason = "shutdown"
+        self.error: BaseException | None = None
+
+    def handler(self, signum: int, frame: FrameType | None) -> None:
+        if self.event.is_set():  # second signal: the cleanup hangs, leave now
+            os.write(2, f"{signal.Signals(signum).name} again: exiting without cleanup\n".encode())
+            os._exit(128 + signum)
+        self.reason = signal.Signals(signum).name
+        self.event.set()
+
+
+def _spin(executor: SingleThreadedExecutor, stop: _Stop) -> None:
+    try:
+        executor.spin()
+    except ExternalShutdownException:
+        pass
+    except BaseException as exc:  # noqa: B036 - reported by the main thread after on_exit
+        if not stop.event.is_set():
+            stop.reason, stop.error = "error", exc
+    finally:
+        stop.event.set()
+
+
+def _finish(node: Node, stop: _Stop) -> None:
+    """on_exit, lifecycle shutdown, flush: each step logged and never allowed to skip the next."""
+    log = node.get_logger()
+    on_exit = getattr(node, "on_exit", None)
+    steps: list[tuple[str, Callable[[], Any]]] = []
+    if callable(on_exit):
+        steps.append(("on_exit", lambda: on_exit(stop.reason)))
+    if isinstance(node, LifecycleNode):
+        steps.append(("shutdown transition", node.trigger_shutdown))
+    timeout = Duration(seconds=FLUSH_TIMEOUT)
+    steps.append(("flush", lambda: [p.wait_for_all_acked(timeout) for p in node.publishers]))
+    for what, step in steps:
+        try:
+            step()
+        except Exception as exc:
+            log.error(f"{what} failed while stopping ({stop.reason}): {exc!r}")
+
+
+def run_node(node_factory: Callable[[], Node], args: list[str] | None = None) -> int:
+    """Run one node until SIGINT/SIGTERM (or an error); returns the process exit status.
+
+    ``args``: the command line (``None``: ``sys.argv``), ROS arguments after ``--ros-args``.
+    Status 0 after a signal, 1 after an exception in a callback, 2 for a bad start-up parameter.
+    """
+    stop = _Stop()
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    previous = {s: signal.signal(s, stop.handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    node: Node | None = None
+    executor: SingleThreadedExecutor | None = None
+    try:
+        try:
+            node = node_factory()
+        except ExoError as exc:
+            print(f"{sys.argv[0] if args is None else args[0]}: error: {exc}", file=sys.stderr)
+            return 2
+        autostart(node)
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        thread = threading.Thread(target=_spin, args=(executor, stop), name="spin", daemon=True)
+        thread.start()
+        while not stop.event.wait(0.5):
+            pass
+        executor.shutdown(timeout_sec=JOIN_TIMEOUT)
+        thread.join(JOIN_TIMEOUT)
+        if thread.is_alive():
+            node.get_logger().warning(f"a callback still runs {JOIN_TIMEOUT:g} s after {stop.reason}")
+        node.get_logger().info(f"stopping: {stop.reason}")
+        _finish(node, stop)
+        if stop.error is not None:
+            raise stop.error
+        return 0
+    except KeyboardInterrupt:  # a signal before the handlers took over
+        return 0
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+        for s, h in previous.items():
+            signal.signal(s, h)

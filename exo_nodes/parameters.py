@@ -1,0 +1,196 @@
+"""ROS 2 parameters from the core's config tables (frozen dataclasses built with ``exo_core.config.param``).
+
+``declare_config(node, SolverOptions)`` declares one parameter per leaf field (nested configs as
+``outer.inner``), with a :class:`ParameterDescriptor` saying what it means and what it allows;
+``config_from_node(node, SolverOptions)`` reads them back into a validated instance. By default
+``declare_config`` also registers :func:`on_set_parameters`, so a bad ``ros2 param set`` is refused with a
+one-sentence reason and the node's values always form a valid config.
+
+Types (see :mod:`exo_core.docs`): ``float`` -> double (an integer given on the command line or in a
+parameter file, ``-p gain:=2``, is taken as 2.0), ``int`` -> integer, ``bool`` -> bool, ``Enum`` -> string
+holding a member value, ``str`` -> string. An optional ``float | None`` field whose default is ``None``
+is a double left *unset*: ``None`` until given a value (``-p friction:=0.6``). rclpy cannot unset a
+statically typed parameter at run time, so once set it stays a number until the node restarts; NaN is
+refused everywhere (it would pass most comparisons silently).
+
+Ranges: ``floating_point_range`` / ``integer_range`` are set when both bounds are finite (integer bounds
+are tightened to the integers inside an open interval). ROS ranges are closed, so a value on an open
+bound (``(0, 2]`` and 0) passes rclpy's own check and is refused here. rclpy checks a descriptor's range
+*before* any on-set callback runs, so a run-time value outside a closed range is refused with rclpy's
+reason ("Parameter x out of range Min: .., Max: .., value: ..."); every other refusal, and every bad
+start-up value, carries the core's sentence ("x must be in (0, 2] m, got 0.0.").
+
+Start-up values (``--ros-args -p``, ``--params-file``) are checked before anything is declared, with the
+core's sentences (:class:`~exo_core.errors.ParameterError`); this reads rclpy's parameter overrides from
+``Node._parameter_overrides`` (present from Dashing to Jazzy). Without that attribute rclpy applies the
+overrides itself and its errors are re-raised as ParameterError.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Mapping
+from enum import Enum
+from typing import Any, TypeVar
+
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rclpy.exceptions import (
+    InvalidParameterTypeException,
+    InvalidParameterValueException,
+    ParameterUninitializedException,
+)
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from exo_core.config import validate
+from exo_core.docs import Leaf, leaves
+from exo_core.errors import ParameterError
+
+T = TypeVar("T")
+
+_TYPES = {"double": Parameter.Type.DOUBLE, "integer": Parameter.Type.INTEGER, "bool": Parameter.Type.BOOL,
+          "string": Parameter.Type.STRING}
+
+
+def _dotted(prefix: str) -> str:
+    return prefix + "." if prefix and not prefix.endswith(".") else prefix
+
+
+def descriptor(leaf: Leaf) -> ParameterDescriptor:
+    """The descriptor of one leaf: description, allowed values, and a range when both bounds are finite."""
+    d = ParameterDescriptor(description=leaf.description(), additional_constraints=leaf.range_text(),
+                            type=_TYPES[leaf.kind].value)
+    lo, hi = leaf.spec.lo, leaf.spec.hi
+    if lo is not None and hi is not None and math.isfinite(lo) and math.isfinite(hi):
+        if leaf.kind == "double":
+            d.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
+        elif leaf.kind == "integer":
+            ilo = math.ceil(lo) + (1 if leaf.spec.lo_open and float(lo).is_integer() else 0)
+            ihi = math.floor(hi) - (1 if leaf.spec.hi_open and float(hi).is_integer() else 0)
+            d.integer_range = [IntegerRange(from_value=ilo, to_value=ihi, step=1)]
+    return d
+
+
+def to_config_value(leaf: Leaf, value: Any) -> Any:
+    """A parameter value (None = unset) as the config field's value; ParameterError if it cannot be one."""
+    if value is None:
+        if leaf.optional:
+            return None
+        raise ParameterError(f"{leaf.name} must be set ({leaf.range_text()}).")
+    if leaf.enum is not None:
+        try:
+            return leaf.enum(value)
+        except ValueError:
+            raise ParameterError(f"{leaf.name} must be {leaf.range_text()}, got {value!r}.") from None
+    ok = {"double": isinstance(value, int | float) and not isinstance(value, bool),
+          "integer": isinstance(value, int) and not isinstance(value, bool),
+          "bool": isinstance(value, bool), "string": isinstance(value, str)}[leaf.kind]
+    if not ok:
+        what = {"double": "a number", "integer": "an integer", "bool": "true or false", "string": "a string"}
+        raise ParameterError(f"{leaf.name} must be {what[leaf.kind]} ({leaf.range_text()}), got {value!r}.")
+    return float(value) if leaf.kind == "double" else value
+
+
+def to_parameter_value(value: Any) -> Any:
+    """A config field's value as a parameter value (enums by value; None stays None = unset)."""
+    return value.value if isinstance(value, Enum) else value
+
+
+def build_config(config_cls: type[T], values: Mapping[str, Any], prefix: str = "") -> T:
+    """Instance of ``config_cls`` from parameter values by dotted name (missing names keep defaults).
+
+    Raises ParameterError with the core's sentence (a value out of range, NaN, a cross-field rule).
+    """
+    prefix = _dotted(prefix)
+
+    def make(cls: type, obj: Any, path: str) -> Any:
+        kwargs: dict[str, Any] = {}
+        for f in dataclasses.fields(cls):
+            current = getattr(obj, f.name)
+            name = path + f.name
+            if dataclasses.is_dataclass(current) and not isinstance(current, type):
+                kwargs[f.name] = make(type(current), current, name + ".")
+            elif name in values:
+                kwargs[f.name] = values[name]
+        return dataclasses.replace(obj, **kwargs) if kwargs else obj
+
+    obj: T = make(config_cls, config_cls(), prefix)
+    problems = validate(obj, prefix)
+    if problems:
+        raise ParameterError(problems[0])
+    return obj
+
+
+def _converted(leaf_list: list[Leaf], raw: Mapping[str, Any]) -> dict[str, Any]:
+    by_name = {leaf.name: leaf for leaf in leaf_list}
+    return {name: to_config_value(by_name[name], value) for name, value in raw.items() if name in by_name}
+
+
+def declare_config(node: Node, config: Any, prefix: str = "", *, validate_changes: bool = True) -> None:
+    """Declare one parameter per leaf field of config class or instance ``config`` (its values: defaults).
+
+    Start-up overrides are validated first (ParameterError with the core's sentence, nothing declared).
+    With ``validate_changes`` the :func:`on_set_parameters` check of this table is registered on ``node``.
+    """
+    prefix = _dotted(prefix)
+    config_cls = config if isinstance(config, type) else type(config)
+    leaf_list = leaves(config, prefix)
+    overrides: Mapping[str, Parameter] | None = getattr(node, "_parameter_overrides", None)
+    values = {leaf.name: leaf.default for leaf in leaf_list}
+    if overrides is not None:
+        values.update(_converted(leaf_list, {n: p.value for n, p in overrides.items()}))
+        build_config(config_cls, values, prefix)
+    ours = overrides is not None  # the overrides are already in `values`
+    for leaf in leaf_list:
+        value = to_parameter_value(values[leaf.name])
+        initial = _TYPES[leaf.kind] if value is None else value
+        try:
+            node.declare_parameter(leaf.name, initial, descriptor(leaf), ignore_override=ours)
+        except (InvalidParameterValueException, InvalidParameterTypeException) as exc:
+            raise ParameterError(f"{leaf.name}: {exc}") from None
+    if not ours:
+        config_from_node(node, config_cls, prefix)
+    if validate_changes:
+        node.add_on_set_parameters_callback(on_set_parameters(node, config_cls, prefix))
+
+
+def _current(node: Node, leaf_list: list[Leaf]) -> dict[str, Any]:
+    raw: dict[str, Any] = {}
+    for leaf in leaf_list:
+        try:
+            raw[leaf.name] = node.get_parameter(leaf.name).value
+        except ParameterUninitializedException:
+            raw[leaf.name] = None
+    return raw
+
+
+def config_from_node(node: Node, config_cls: type[T], prefix: str = "") -> T:
+    """The node's current values of a table declared with :func:`declare_config`, as a valid instance."""
+    prefix = _dotted(prefix)
+    leaf_list = leaves(config_cls, prefix)
+    return build_config(config_cls, _converted(leaf_list, _current(node, leaf_list)), prefix)
+
+
+def on_set_parameters(node: Node, config_cls: type, prefix: str = "") -> Callable[[list[Parameter]],
+                                                                                   SetParametersResult]:
+    """An on-set-parameters callback refusing changes that make ``config_cls`` invalid.
+
+    The proposed values are merged with the node's current ones and the whole config is validated, so
+    cross-field rules hold too; parameters outside the table are left to other callbacks.
+    """
+    prefix = _dotted(prefix)
+    leaf_list = leaves(config_cls, prefix)
+    names = {leaf.name for leaf in leaf_list}
+
+    def callback(params: list[Parameter]) -> SetParametersResult:
+        proposed = {p.name: p.value for p in params if p.name in names}
+        if not proposed:
+            return SetParametersResult(successful=True)
+        try:
+            build_config(config_cls, _converted(leaf_list, {**_current(node, leaf_list), **proposed}), prefix)
+        except ParameterError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    return callback

@@ -1,0 +1,116 @@
+"""exo_nodes._lifecycle: signals publish a final message, transitions, autostart, errors (real processes)."""
+
+from __future__ import annotations
+
+import signal
+
+import pytest
+from _harness import Inbox, stop, wait_for
+from conftest import Processes
+from lifecycle_msgs.msg import State, Transition
+from lifecycle_msgs.srv import ChangeState, GetState
+from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
+from std_msgs.msg import String
+from test_harness import PROBE, QOS, ping_until
+
+from exo_nodes._lifecycle import ExoLifecycleNode
+
+
+class Probe:
+    """Test-side ends of a running probe node: ping publisher, pong and exit inboxes."""
+
+    def __init__(self, ros, processes: Processes, *ros_args: str, name: str = "probe") -> None:
+        self.node = ros.node(f"test_{name}")
+        self.pongs, self.exits = Inbox(), Inbox()
+        self.node.create_subscription(String, "probe/pong", self.pongs, QOS)
+        self.node.create_subscription(String, "probe/exit", self.exits, QOS)
+        self.ping = self.node.create_publisher(String, "probe/ping", QOS)
+        self.proc = processes.script(PROBE, *ros_args, name=name)
+
+    def ready(self, data: str = "hello") -> str:
+        """Round trip a ping, and wait until the probe's exit publisher sees our subscription."""
+        return ping_until(self.ping, self.pongs, data, until="exit_subscribers=1")
+
+    def call(self, srv_type, service: str, request, timeout: float = 10.0):
+        client = self.node.create_client(srv_type, service)
+        assert client.wait_for_service(timeout_sec=timeout), f"no service {service}"
+        future = client.call_async(request)
+        wait_for(future.done, timeout, f"a reply from {service}")
+        return future.result()
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+@pytest.mark.parametrize("autostart, state", [(True, "active"), (False, "unconfigured")])
+def test_signal_publishes_final_message_and_exits_0(ros, processes: Processes, sig: signal.Signals,
+                                                    autostart: bool, state: str) -> None:
+    probe = Probe(ros, processes, "-p", f"autostart:={str(autostart).lower()}")
+    assert probe.ready().startswith(f"hello {state} ")
+    report = stop(probe.proc, sig)
+    assert report.clean, str(report)
+    assert report.signals == [sig.name]
+    assert [m.data for m in probe.exits.wait(1)] == [f"exit {sig.name} {state}"]
+    assert f"stopping: {sig.name}" in report.stderr
+
+
+def test_transitions_through_the_change_state_service(ros, processes: Processes) -> None:
+    probe = Probe(ros, processes)
+    probe.ready()
+    for transition, label in ((Transition.TRANSITION_CONFIGURE, "inactive"),
+                              (Transition.TRANSITION_ACTIVATE, "active"),
+                              (Transition.TRANSITION_DEACTIVATE, "inactive")):
+        reply = probe.call(ChangeState, "/probe/change_state", ChangeState.Request(
+            transition=Transition(id=transition)))
+        assert reply.success
+        state = probe.call(GetState, "/probe/get_state", GetState.Request()).current_state
+        assert state.label == label
+        assert ping_until(probe.ping, probe.pongs, f"in-{label}").startswith(f"in-{label} {label} ")
+    report = stop(probe.proc)
+    assert report.clean, str(report)
+    assert [m.data for m in probe.exits.wait(1)] == ["exit SIGINT inactive"]
+
+
+def test_exception_in_callback_still_sends_final_message(ros, processes: Processes) -> None:
+    probe = Probe(ros, processes, "-p", "autostart:=true")
+    probe.ready()
+    probe.ping.publish(String(data="crash"))
+    assert [m.data for m in probe.exits.wait(1)] == ["exit error active"]
+    assert probe.proc.popen.wait(10) == 1
+    err = probe.proc.stderr()
+    assert "Traceback" in err and "RuntimeError: crash requested by the test" in err
+
+
+@pytest.mark.parametrize("override, sentence", [
+    ("gain:=0.0", "gain must be in (0, 10] N*m/rad, got 0.0."),
+    ("retries:=2.5", "retries must be an integer ([1, 5]), got 2.5."),
+    ("mode:=loose", "mode must be one of: hold, free, got 'loose'."),
+])
+def test_bad_startup_parameter_is_one_line_exit_2(processes: Processes, override: str, sentence: str) -> None:
+    proc = processes.script(PROBE, "-p", override, name="bad_param")
+    assert proc.popen.wait(10) == 2
+    err = proc.stderr()
+    assert "Traceback" not in err
+    assert err.strip().splitlines()[-1].endswith(f"error: {sentence}")
+
+
+class FailsToConfigure(ExoLifecycleNode):
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        raise ValueError("no brake hardware")
+
+
+def test_failing_transition_is_logged_not_swallowed(ros, capfd: pytest.CaptureFixture[str]) -> None:
+    node = ros.node("fails_to_configure", node_class=FailsToConfigure)
+    assert node.lifecycle_state == "unconfigured" and not node.is_active
+    assert node.trigger_configure() == TransitionCallbackReturn.ERROR
+    assert node.lifecycle_state == "unconfigured"  # on_error (default SUCCESS) goes back to unconfigured
+    err = capfd.readouterr().err
+    assert "on_configure raised" in err and "ValueError: no brake hardware" in err
+
+
+def test_is_active_only_in_active(ros) -> None:
+    node = ros.node("plain_lifecycle", node_class=ExoLifecycleNode)
+    seen = []
+    for step in (node.trigger_configure, node.trigger_activate, node.trigger_deactivate, node.trigger_shutdown):
+        assert step() == TransitionCallbackReturn.SUCCESS
+        seen.append((node.lifecycle_state, node.is_active))
+    assert seen == [("inactive", False), ("active", True), ("inactive", False), ("finalized", False)]
+    assert State.PRIMARY_STATE_FINALIZED == node._state_machine.current_state[0]
