@@ -50,7 +50,7 @@ class Probe(ExoLifecycleNode):
     def on_ping(self, msg: String) -> None:
         if msg.data == "crash":
             raise RuntimeError("crash requested by the test")
-        data = repr(config_from_node(self, ProbeConfig)) if msg.data == "config" else msg.data
+        data = f"config {config_from_node(self, ProbeConfig)!r}" if msg.data == "config" else msg.data
         exits = self.exit_pub.get_subscription_count()
         self.pong.publish(String(data=f"{data} {self.lifecycle_state} exit_subscribers={exits}"))
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import signal
 
 import pytest
-from _harness import Inbox, stop, wait_for
+from _harness import Inbox, start_process, stop, wait_for
 from conftest import Processes
 from lifecycle_msgs.msg import State, Transition
 from lifecycle_msgs.srv import ChangeState, GetState
@@ -19,13 +19,19 @@ from exo_nodes._lifecycle import ExoLifecycleNode
 class Probe:
     """Test-side ends of a running probe node: ping publisher, pong and exit inboxes."""
 
-    def __init__(self, ros, processes: Processes, *ros_args: str, name: str = "probe") -> None:
+    def __init__(self, ros, processes: Processes, *ros_args: str, name: str = "probe",
+                 argv: list[str] | None = None, env: dict[str, str] | None = None) -> None:
+        """Start the probe script (or ``argv`` + ROS args, e.g. a launcher) with ``ros_args``."""
         self.node = ros.node(f"test_{name}")
         self.pongs, self.exits = Inbox(), Inbox()
         self.node.create_subscription(String, "probe/pong", self.pongs, QOS)
         self.node.create_subscription(String, "probe/exit", self.exits, QOS)
         self.ping = self.node.create_publisher(String, "probe/ping", QOS)
-        self.proc = processes.script(PROBE, *ros_args, name=name)
+        if argv is None:
+            self.proc = processes.script(PROBE, *ros_args, name=name)
+        else:
+            self.proc = processes.add(start_process([*argv, "--ros-args", *ros_args], name,
+                                                    processes.log_dir, env=env))
 
     def ready(self, data: str = "hello") -> str:
         """Round trip a ping, and wait until the probe's exit publisher sees our subscription."""
@@ -109,7 +115,8 @@ def test_failing_transition_is_logged_not_swallowed(ros, capfd: pytest.CaptureFi
 def test_is_active_only_in_active(ros) -> None:
     node = ros.node("plain_lifecycle", node_class=ExoLifecycleNode)
     seen = []
-    for step in (node.trigger_configure, node.trigger_activate, node.trigger_deactivate, node.trigger_shutdown):
+    steps = (node.trigger_configure, node.trigger_activate, node.trigger_deactivate, node.trigger_shutdown)
+    for step in steps:
         assert step() == TransitionCallbackReturn.SUCCESS
         seen.append((node.lifecycle_state, node.is_active))
     assert seen == [("inactive", False), ("active", True), ("inactive", False), ("finalized", False)]

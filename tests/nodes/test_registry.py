@@ -1,0 +1,158 @@
+"""The registry, the launchers, pyproject's data-files and the installed ament index agree; ros2-run lookup.
+
+The installed side is what ``make venv`` (a regular ``pip install .``) put into ``sys.prefix``; after
+changing a launcher or pyproject.toml, reinstall (``make -C /work/main venv``) before running these.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import tomllib
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import pytest
+from _harness import find_executable, stop, wait_for
+from conftest import Processes
+from test_harness import ping_until
+from test_lifecycle import Probe
+
+from exo_nodes import registry
+
+ROOT = Path(__file__).resolve().parents[2]
+LAUNCHERS = ROOT / "exo_nodes" / "launchers"
+PREFIX = Path(sys.prefix)
+LIB = PREFIX / "lib" / registry.PACKAGE
+ENTRIES = {e.name: e for e in registry.NODES}
+
+
+def data_files() -> dict[str, list[str]]:
+    with open(ROOT / "pyproject.toml", "rb") as f:
+        files: dict[str, list[str]] = tomllib.load(f)["tool"]["setuptools"]["data-files"]
+    return files
+
+
+def source_launchers() -> set[str]:
+    if not LAUNCHERS.is_dir():  # git keeps no empty directory
+        return set()
+    return {p.name for p in LAUNCHERS.iterdir() if not p.name.startswith(".")}
+
+
+@pytest.fixture
+def ament_prefix(monkeypatch: pytest.MonkeyPatch) -> Path:
+    monkeypatch.setenv("AMENT_PREFIX_PATH", str(PREFIX))
+    return PREFIX
+
+
+def test_registry_names_are_unique_executable_names() -> None:
+    assert len(ENTRIES) == len(registry.NODES)
+    for entry in registry.NODES:
+        assert entry.name == registry.normalize(entry.name) and entry.name.isidentifier()
+        assert entry.description and "\n" not in entry.description
+    assert set(ENTRIES) <= set(registry.PLANNED), "a new executable: add it to PLANNED (and the issue text)"
+
+
+def test_lookup_accepts_dashes_and_lists_known_nodes_on_error(monkeypatch: pytest.MonkeyPatch) -> None:
+    fake = registry.NodeEntry("brake_logic", "brake_logic", "brake state machine")
+    monkeypatch.setattr(registry, "NODES", (fake,))
+    assert registry.lookup("brake-logic") is fake and registry.lookup("brake_logic") is fake
+    known = r"unknown node 'breaks' \(known nodes: brake_logic\)"
+    with pytest.raises(registry.UnknownNodeError, match=known):
+        registry.lookup("breaks")
+
+
+def test_launchers_in_the_source_tree_match_the_registry() -> None:
+    assert source_launchers() == set(ENTRIES)
+    tracked = subprocess.run(["git", "ls-files", "-s", "exo_nodes/launchers"], cwd=ROOT, capture_output=True,
+                             text=True).stdout.splitlines()
+    modes = {Path(line.split("\t")[1]).name: line.split()[0] for line in tracked}
+    for name, entry in ENTRIES.items():
+        path = LAUNCHERS / name
+        assert path.read_text() == registry.launcher_script(entry), f"regenerate {path} (launcher_script)"
+        assert os.access(path, os.X_OK), f"chmod +x {path}"
+        assert modes.get(name) == "100755", f"git update-index --chmod=+x exo_nodes/launchers/{name}"
+
+
+def test_pyproject_data_files_install_the_index_entries() -> None:
+    files = data_files()
+    assert files["share/ament_index/resource_index/packages"] == ["resource/exo_nodes"]
+    assert files["share/exo_nodes"] == ["package.xml"]
+    assert sorted(files.get("lib/exo_nodes", [])) == sorted(f"exo_nodes/launchers/{n}" for n in ENTRIES)
+    assert (ROOT / "resource" / "exo_nodes").read_bytes() == b""
+
+
+def test_package_xml() -> None:
+    root = ET.parse(ROOT / "package.xml").getroot()
+    assert root.tag == "package" and root.get("format") == "3"
+    assert root.findtext("name") == registry.PACKAGE
+    assert root.findtext("export/build_type") == "ament_python"
+    assert "rclpy" in [e.text for e in root.findall("exec_depend")]
+
+
+@pytest.mark.parametrize("entry", registry.NODES, ids=lambda e: e.name)
+def test_registered_module_imports_and_has_main(entry: registry.NodeEntry) -> None:
+    main = registry.load_main(entry)
+    assert callable(main)
+
+
+def test_installed_ament_index_matches_the_source(ament_prefix: Path) -> None:
+    from ament_index_python.packages import get_package_prefix, get_package_share_directory
+
+    hint = "; reinstall with `make -C /work/main venv`"
+    assert Path(get_package_prefix(registry.PACKAGE)) == ament_prefix, "not on the ament index" + hint
+    share = Path(get_package_share_directory(registry.PACKAGE))
+    source_xml = (ROOT / "package.xml").read_text()
+    assert (share / "package.xml").read_text() == source_xml, "stale package.xml" + hint
+    installed = {p.name for p in LIB.iterdir()} if LIB.is_dir() else set()
+    assert installed == set(ENTRIES), "installed launchers differ from the registry" + hint
+    for name in ENTRIES:
+        assert find_executable(registry.PACKAGE, name).read_text() == (LAUNCHERS / name).read_text()
+
+
+@pytest.mark.parametrize("via", ["launcher", "cli"])
+@pytest.mark.parametrize("entry", registry.NODES, ids=lambda e: e.name)
+def test_registered_node_starts_and_stops_cleanly(ros, processes: Processes, ament_prefix: Path,
+                                                  entry: registry.NodeEntry, via: str) -> None:
+    node = ros.node("graph_watcher")
+    proc = processes.node(entry.name, "-r", f"__node:=test_{entry.name}", via=via)
+    wait_for(lambda: f"test_{entry.name}" in node.get_node_names(), 10.0, f"{entry.name} in the graph")
+    report = stop(proc)
+    assert report.clean, str(report)
+
+
+def test_launcher_text_runs_from_its_prefix_as_ros2_run_does(ros, processes: Processes, tmp_path: Path,
+                                                            monkeypatch: pytest.MonkeyPatch) -> None:
+    """The launcher mechanism on a throw-away prefix: ament marker, ``lib/exo_nodes/<exe>``, ``bin/python``.
+
+    The launcher is :func:`registry.launcher_script` for a test entry, pointed at the test-only probe node,
+    and ``bin/python`` is a shim for this interpreter, so what runs is the launcher's own sh logic: find
+    the prefix from ``$0``, exec ``<prefix>/bin/python -m MODULE "$@"`` with the arguments intact.
+    """
+    prefix = tmp_path / "prefix"
+    index = prefix / "share" / "ament_index" / "resource_index" / "packages"
+    index.mkdir(parents=True)
+    (index / registry.PACKAGE).touch()
+    (prefix / "bin").mkdir()
+    shim = prefix / "bin" / "python"
+    shim.write_text(f'#!/bin/sh\nexec {sys.executable} "$@"\n')
+    shim.chmod(0o755)
+    text = registry.launcher_script(registry.NodeEntry("probe", "probe", "test probe"))
+    assert text.startswith("#!/bin/sh\n") and text.count("exo_nodes.probe") == 1
+    (prefix / "lib" / registry.PACKAGE).mkdir(parents=True)
+    launcher = prefix / "lib" / registry.PACKAGE / "probe"
+    launcher.write_text(text.replace("exo_nodes.probe", "_probe_node"))
+    launcher.chmod(0o755)
+    monkeypatch.setenv("AMENT_PREFIX_PATH", f"{prefix}{os.pathsep}{PREFIX}")
+    exe = find_executable(registry.PACKAGE, "probe")
+    assert exe == launcher
+
+    path = os.pathsep.join([str(Path(__file__).parent), os.environ.get("PYTHONPATH", "")])
+    probe = Probe(ros, processes, "-r", "__node:=probe", "-p", "autostart:=true", "-p", "gain:=2.5",
+                  name="via_launcher", argv=[str(exe)], env={"PYTHONPATH": path})
+    assert probe.ready().startswith("hello active ")
+    assert "gain=2.5" in ping_until(probe.ping, probe.pongs, "config")
+    report = stop(probe.proc)
+    assert report.clean, str(report)
+    assert [m.data for m in probe.exits.wait(1)] == ["exit SIGINT active"]
