@@ -39,7 +39,9 @@ brake controller needs on top. Findings about rclpy 7.1 (Jazzy) behind the choic
 
 ``autostart`` (bool parameter, default false, read-only): configure and activate right after start, as
 ``ros2 lifecycle set NODE configure`` then ``activate`` would; otherwise the node waits, unconfigured,
-for ``/<node>/change_state``.
+for ``/<node>/change_state``. Start-up parameters the node has not declared once it is running (after
+autostart) are logged as a warning: rclpy keeps such overrides silently, and a misspelt ``-p`` would
+otherwise leave a default in force.
 """
 
 from __future__ import annotations
@@ -63,6 +65,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from exo_core.errors import ExoError
+from exo_nodes.parameters import undeclared_overrides
 
 AUTOSTART = "autostart"
 FLUSH_TIMEOUT = 0.1  # s: longest wait for subscribers to acknowledge the last reliable messages (see above)
@@ -181,17 +184,21 @@ def run_node(node_factory: Callable[[], Node], args: list[str] | None = None) ->
     Status 0 after a signal, 1 after an exception in a callback, 2 for a bad start-up parameter.
     """
     stop = _Stop()
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    # Handlers first: a signal during start-up then stops the node as soon as it runs.
     previous = {s: signal.signal(s, stop.handler) for s in (signal.SIGINT, signal.SIGTERM)}
     node: Node | None = None
-    executor: SingleThreadedExecutor | None = None
     try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
         try:
             node = node_factory()
         except ExoError as exc:
             print(f"{sys.argv[0] if args is None else args[0]}: error: {exc}", file=sys.stderr)
             return 2
         autostart(node)
+        unknown = undeclared_overrides(node)
+        if unknown:
+            node.get_logger().warning(f"start-up parameters not declared by this node (typos?): "
+                                      f"{', '.join(unknown)}")
         executor = SingleThreadedExecutor()
         executor.add_node(node)
         thread = threading.Thread(target=_spin, args=(executor, stop), name="spin", daemon=True)
@@ -206,8 +213,6 @@ def run_node(node_factory: Callable[[], Node], args: list[str] | None = None) ->
         _finish(node, stop)
         if stop.error is not None:
             raise stop.error
-        return 0
-    except KeyboardInterrupt:  # a signal before the handlers took over
         return 0
     finally:
         if node is not None:

@@ -137,7 +137,7 @@ def declare_config(node: Node, config: Any, prefix: str = "", *, validate_change
     config_cls = config if isinstance(config, type) else type(config)
     leaf_list = leaves(config, prefix)
     overrides: Mapping[str, Parameter] | None = getattr(node, "_parameter_overrides", None)
-    values = {leaf.name: leaf.default for leaf in leaf_list}
+    values = {leaf.name: to_config_value(leaf, leaf.default) for leaf in leaf_list}  # e.g. 0 -> 0.0
     if overrides is not None:
         values.update(_converted(leaf_list, {n: p.value for n, p in overrides.items()}))
         build_config(config_cls, values, prefix)
@@ -153,6 +153,12 @@ def declare_config(node: Node, config: Any, prefix: str = "", *, validate_change
         config_from_node(node, config_cls, prefix)
     if validate_changes:
         node.add_on_set_parameters_callback(on_set_parameters(node, config_cls, prefix))
+
+
+def undeclared_overrides(node: Node) -> list[str]:
+    """Start-up parameters (``-p``, ``--params-file``) that the node has not declared: typos, mostly."""
+    overrides: Mapping[str, Parameter] = getattr(node, "_parameter_overrides", {})
+    return sorted(name for name in overrides if not node.has_parameter(name))
 
 
 def _current(node: Node, leaf_list: list[Leaf]) -> dict[str, Any]:

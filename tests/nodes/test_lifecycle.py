@@ -98,6 +98,12 @@ def test_bad_startup_parameter_is_one_line_exit_2(processes: Processes, override
     assert err.strip().splitlines()[-1].endswith(f"error: {sentence}")
 
 
+def test_undeclared_startup_parameter_is_warned_about(processes: Processes) -> None:
+    proc = processes.script(PROBE, "-p", "gian:=2.0", "-p", "gain:=2.0", name="typo")
+    proc.wait_for_output("start-up parameters not declared by this node (typos?): gian\n")
+    assert stop(proc).clean
+
+
 class FailsToConfigure(ExoLifecycleNode):
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         raise ValueError("no brake hardware")

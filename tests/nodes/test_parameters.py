@@ -67,6 +67,17 @@ def test_integer_range_of_open_bounds(ros) -> None:
     assert (r.from_value, r.to_value, r.step) == (1, 9, 1)
 
 
+def test_float_field_with_an_integer_default_is_a_double(ros) -> None:
+    @dataclass(frozen=True)
+    class IntDefault:
+        offset: float = param(0, "offset", "m", -1.0, 1.0)
+
+    node = ros.node("int_default")
+    declare_config(node, IntDefault)
+    assert node.get_parameter("offset").type_ == Parameter.Type.DOUBLE
+    assert set_one(node, "offset", 0.5) == (True, "")
+
+
 def test_set_through_the_node_api(ros) -> None:
     node = ros.node("set_api")
     declare_config(node, ProbeConfig)
