@@ -21,8 +21,9 @@ Normal gait (paper §3.4)
     ``DOUBLE_SUPPORT`` (both knees locked) -> the foot that leaves the ground (debounced off:
     ``LIFTOFF``) becomes the swing leg: ``X_STANCE``, the stance knee X locked, the swing knee
     unlocked once the swing foot is clear. The swing foot's debounced contact, at least
-    ``min_swing_time`` after its liftoff, is a ``TOUCHDOWN``: ``DOUBLE_SUPPORT`` again. The
-    previous stance knee unlocks when its own foot has lifted off and is clear.
+    ``min_swing_time`` after its liftoff (the start of the unloaded run that last made its contact
+    false), is a ``TOUCHDOWN``: ``DOUBLE_SUPPORT`` again. The previous stance knee unlocks when its
+    own foot has lifted off and is clear.
 
 Invariant (checked after every step by the property tests)
     A knee is commanded ``UNLOCKED`` only in ``X_STANCE``, only the swing knee, only while its foot
@@ -366,7 +367,7 @@ class _Step:
     def __init__(self, state: BrakeState, now: float, config: BrakeConfig) -> None:
         self.c = config
         self.now = now
-        self.started = state.started if state.started is not None else now
+        self.started: float | None = state.started if state.started is not None else now
         self.phase = state.phase
         self.feet = {Leg.LEFT: state.left, Leg.RIGHT: state.right}
         self.active = state.active
@@ -396,10 +397,8 @@ class _Step:
     def reject(self, leg: Leg, fault: Fault, reason: str, stamp: float | None) -> None:
         """Discard an invalid sample: fault, and the foot's contact becomes unknown."""
         self.rejected += 1
-        fs = self.feet[leg].reset()
-        if stamp is not None:
-            fs = FootState(last_stamp=stamp, last_rx=fs.last_rx)
-        self.feet[leg] = fs
+        old = self.feet[leg]
+        self.feet[leg] = FootState(last_stamp=old.last_stamp if stamp is None else stamp, last_rx=old.last_rx)
         self.fault(fault, reason, leg)
 
     def check_stale(self) -> None:
@@ -407,7 +406,7 @@ class _Step:
         stale = []
         for leg, fs in self.feet.items():
             ref = fs.last_rx if fs.last_rx is not None else self.started
-            gap = self.now - ref
+            gap = self.now - (self.now if ref is None else ref)
             if gap > timeout + EPS:
                 since = "since the start" if fs.last_rx is None else f"for {gap:.3f} s"
                 stale.append((leg, f"{leg.value} foot: no valid contact data {since}"))
@@ -454,7 +453,7 @@ class _Step:
         self.feet[leg] = fs
         self.check_flight()
         if self.phase is not Phase.SAFE:
-            self.advance(leg, fs, load is not None)
+            self.advance(leg, fs)
 
     def check_flight(self) -> None:
         left, right = self.feet[Leg.LEFT], self.feet[Leg.RIGHT]
@@ -475,7 +474,7 @@ class _Step:
         self.emit(EventKind.LIFTOFF, leg, f"{leg.value} foot lifted off: {leg.other.value} stance, "
                   f"{leg.value} swing.")
 
-    def advance(self, leg: Leg, fs: FootState, is_load: bool) -> None:
+    def advance(self, leg: Leg, fs: FootState) -> None:
         """Phase transitions after a valid sample of ``leg`` (not in SAFE)."""
         c = self.c
         if self.phase is Phase.DOUBLE_SUPPORT:
@@ -506,13 +505,13 @@ class _Step:
         elif sc is not None and fs.clear(c.debounce):
             if sc.reached_contact:
                 why = f"before min_swing_time {c.min_swing_time:g} s after liftoff"
-            elif sc.peak >= (c.load_on if is_load else 1.0):
+            elif sc.peak >= (c.load_on if fs.by_load else 1.0):
                 why = f"shorter than the debounce {c.debounce:g} s"
             else:
                 why = f"below load_on {c.load_on:g} N"
-            self.emit(EventKind.SCUFF_REJECTED, leg,
-                      f"{leg.value} foot: {_fmt_load(sc.peak, is_load)} for {fs.run_since - sc.since:.3f} s "
-                      f"mid-swing is not a touchdown ({why}).")
+            what = f"{_fmt_load(sc.peak, fs.by_load)} for {fs.run_since - sc.since:.3f} s"
+            self.emit(EventKind.SCUFF_REJECTED, leg, f"{leg.value} foot: {what} mid-swing is not a touchdown "
+                      f"({why}).")
             self.scuff = None
 
     def try_recover(self) -> None:
@@ -599,6 +598,7 @@ def step(state: BrakeState, inputs: Inputs, config: BrakeConfig) -> tuple[BrakeS
     now = inputs.now
     if not math.isfinite(now):
         w = _Step(state, state.clock if state.clock is not None else 0.0, config)
+        w.started = state.started
         if state.announce:
             w.emit(EventKind.FAULT, None, RESTART_REASON, Fault.RESTART)
         w.fault(Fault.NON_FINITE, f"clock time is {now!r}.")

@@ -163,18 +163,6 @@ class Walk:
 
 
 @dataclass(frozen=True)
-class Hold:
-    """One foot at a constant load (or contact) over ``[start, end)``."""
-
-    leg: Leg = param(Leg.LEFT, "foot")
-    start: float = param(0.0, "first sample time", "s", 0.0, 1e5)
-    end: float = param(1.0, "end (exclusive)", "s", 0.0, 1e5)
-    rate_hz: float = param(200.0, "sample rate", "Hz", 1.0, 2000.0)
-    load: float | None = param(None, "vertical load (NaN/inf allowed)", "N")
-    contact: bool | None = param(None, "boolean contact (instead of load)")
-
-
-@dataclass(frozen=True)
 class SetValues:
     """Give the messages of one foot listed so far in ``[start, end)`` another load or contact."""
 
@@ -183,6 +171,13 @@ class SetValues:
     end: float = param(1.0, "to (exclusive)", "s", 0.0, 1e5)
     load: float | None = param(None, "vertical load (NaN/inf allowed)", "N")
     contact: bool | None = param(None, "boolean contact (instead of load)")
+
+
+@dataclass(frozen=True)
+class Hold(SetValues):
+    """One foot at a constant load (or contact), sampled at ``rate_hz`` over ``[start, end)``."""
+
+    rate_hz: float = param(200.0, "sample rate", "Hz", 1.0, 2000.0)
 
 
 @dataclass(frozen=True)
@@ -201,7 +196,7 @@ class RestartAt:
     t: float = param(0.0, "restart time", "s", 0.0, 1e5)
 
 
-Item: TypeAlias = Single | Stand | Walk | Hold | SetValues | Drop | RestartAt
+Item: TypeAlias = Single | Stand | Walk | SetValues | Drop | RestartAt  # Hold is a SetValues
 
 
 # --- expanded messages ----------------------------------------------------------------------------------
@@ -646,7 +641,7 @@ def _item(raw: Any, where: str) -> Item:
             raise _fail(f"{where}.{rest[0]}", "is not a known field (allowed here: end, leg, start).")
         return Drop(allowed[legs], float(body["start"]), float(body["end"]))
     load, contact = _load_or_contact(body, where)
-    cls: type[Hold] | type[SetValues] = Hold if op == "hold" else SetValues
+    cls = Hold if op == "hold" else SetValues
     return dataclasses.replace(_table(cls, body, where, ("leg",)), load=load, contact=contact)
 
 
