@@ -229,6 +229,31 @@ def stop(proc: NodeProcess, sig: signal.Signals = signal.SIGINT, timeout: float 
     return proc.report
 
 
+class Processes:
+    """Starts node processes with logs under the test's tmp_path; stops whatever is left at teardown."""
+
+    def __init__(self, log_dir: Path) -> None:
+        self.log_dir = log_dir
+        self.started: list[NodeProcess] = []
+
+    def node(self, node: str, *ros_args: str, via: str = "module", name: str | None = None) -> NodeProcess:
+        """:func:`start_node`."""
+        proc = start_node(node, ros_args, self.log_dir, via=via, name=name)
+        self.started.append(proc)
+        return proc
+
+    def script(self, path: Path, *ros_args: str, name: str | None = None) -> NodeProcess:
+        """:func:`start_script`."""
+        proc = start_script(path, ros_args, self.log_dir, name=name)
+        self.started.append(proc)
+        return proc
+
+    def add(self, proc: NodeProcess) -> NodeProcess:
+        """Track a process started otherwise (e.g. :func:`start_process`)."""
+        self.started.append(proc)
+        return proc
+
+
 class RosSession:
     """An rclpy context of its own, spinning in a background thread; :meth:`close` shuts it down cleanly."""
 

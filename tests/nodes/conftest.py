@@ -6,7 +6,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from _harness import NodeProcess, RosSession, configure_ros_environment, start_node, start_script, stop
+from _harness import Processes, RosSession, configure_ros_environment, stop
 
 
 def pytest_configure(config: pytest.Config) -> None:
@@ -30,28 +30,6 @@ def ros(ros_domain: int) -> Iterator[RosSession]:
         yield session
     finally:
         session.close()
-
-
-class Processes:
-    """Starts node processes with logs under the test's tmp_path; stops whatever is left at teardown."""
-
-    def __init__(self, log_dir: Path) -> None:
-        self.log_dir = log_dir
-        self.started: list[NodeProcess] = []
-
-    def node(self, node: str, *ros_args: str, via: str = "module", name: str | None = None) -> NodeProcess:
-        proc = start_node(node, ros_args, self.log_dir, via=via, name=name)
-        self.started.append(proc)
-        return proc
-
-    def script(self, path: Path, *ros_args: str, name: str | None = None) -> NodeProcess:
-        proc = start_script(path, ros_args, self.log_dir, name=name)
-        self.started.append(proc)
-        return proc
-
-    def add(self, proc: NodeProcess) -> NodeProcess:
-        self.started.append(proc)
-        return proc
 
 
 @pytest.fixture

@@ -9,22 +9,18 @@ import time
 from pathlib import Path
 
 import pytest
-from _harness import DOMAIN_OVERRIDE, DOMAIN_RANGE, Inbox, start_process, stop, wait_for, wait_for_match
-from conftest import Processes
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from _harness import (
+    DOMAIN_OVERRIDE,
+    DOMAIN_RANGE,
+    Inbox,
+    Processes,
+    start_process,
+    stop,
+    wait_for,
+    wait_for_match,
+)
+from _probe_client import PROBE, QOS, ping_until
 from std_msgs.msg import String
-
-PROBE = Path(__file__).with_name("_probe_node.py")
-QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-
-
-def ping_until(pub, inbox: Inbox, data: str, until: str = "", timeout: float = 10.0) -> str:
-    """Publish ``data`` on ``pub`` until a reply containing ``data`` (and ``until``) arrives; return it."""
-    def answered() -> str:
-        pub.publish(String(data=data))
-        time.sleep(0.05)
-        return next((m.data for m in inbox.messages if m.data.startswith(data + " ") and until in m.data), "")
-    return wait_for(answered, timeout, f"a pong to {data!r}")
 
 
 def test_environment_is_isolated_and_inherited(ros_domain: int, tmp_path: Path) -> None:

@@ -5,44 +5,14 @@ from __future__ import annotations
 import signal
 
 import pytest
-from _harness import Inbox, start_process, stop, wait_for
-from conftest import Processes
+from _harness import Processes, stop
+from _probe_client import PROBE, Probe, ping_until
 from lifecycle_msgs.msg import State, Transition
 from lifecycle_msgs.srv import ChangeState, GetState
 from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 from std_msgs.msg import String
-from test_harness import PROBE, QOS, ping_until
 
 from exo_nodes._lifecycle import ExoLifecycleNode
-
-
-class Probe:
-    """Test-side ends of a running probe node: ping publisher, pong and exit inboxes."""
-
-    def __init__(self, ros, processes: Processes, *ros_args: str, name: str = "probe",
-                 argv: list[str] | None = None, env: dict[str, str] | None = None) -> None:
-        """Start the probe script (or ``argv`` + ROS args, e.g. a launcher) with ``ros_args``."""
-        self.node = ros.node(f"test_{name}")
-        self.pongs, self.exits = Inbox(), Inbox()
-        self.node.create_subscription(String, "probe/pong", self.pongs, QOS)
-        self.node.create_subscription(String, "probe/exit", self.exits, QOS)
-        self.ping = self.node.create_publisher(String, "probe/ping", QOS)
-        if argv is None:
-            self.proc = processes.script(PROBE, *ros_args, name=name)
-        else:
-            self.proc = processes.add(start_process([*argv, "--ros-args", *ros_args], name,
-                                                    processes.log_dir, env=env))
-
-    def ready(self, data: str = "hello") -> str:
-        """Round trip a ping, and wait until the probe's exit publisher sees our subscription."""
-        return ping_until(self.ping, self.pongs, data, until="exit_subscribers=1")
-
-    def call(self, srv_type, service: str, request, timeout: float = 10.0):
-        client = self.node.create_client(srv_type, service)
-        assert client.wait_for_service(timeout_sec=timeout), f"no service {service}"
-        future = client.call_async(request)
-        wait_for(future.done, timeout, f"a reply from {service}")
-        return future.result()
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])

@@ -6,14 +6,12 @@ import math
 from dataclasses import dataclass
 
 import pytest
-from _harness import wait_for
+from _harness import Processes, wait_for
+from _probe_client import Probe, ping_until
 from _probe_node import Mode, ProbeConfig
-from conftest import Processes
 from rcl_interfaces.msg import ParameterType
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
-from test_harness import ping_until
-from test_lifecycle import Probe
 
 from exo_core.config import check, param
 from exo_core.errors import ParameterError

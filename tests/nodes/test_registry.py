@@ -14,10 +14,8 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import pytest
-from _harness import find_executable, stop, wait_for
-from conftest import Processes
-from test_harness import ping_until
-from test_lifecycle import Probe
+from _harness import Processes, find_executable, stop, wait_for
+from _probe_client import Probe, ping_until
 
 from exo_nodes import registry
 
