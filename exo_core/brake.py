@@ -596,17 +596,15 @@ def step(state: BrakeState, inputs: Inputs, config: BrakeConfig) -> tuple[BrakeS
     non-finite clock: the latest finite clock time, or 0.0 before any).
     """
     now = inputs.now
-    if not math.isfinite(now):
-        w = _Step(state, state.clock if state.clock is not None else 0.0, config)
+    finite = math.isfinite(now)
+    w = _Step(state, now if finite else (state.clock if state.clock is not None else 0.0), config)
+    if state.announce:
+        w.emit(EventKind.FAULT, None, RESTART_REASON, Fault.RESTART)
+    if not finite:
         w.started = state.started
-        if state.announce:
-            w.emit(EventKind.FAULT, None, RESTART_REASON, Fault.RESTART)
         w.fault(Fault.NON_FINITE, f"clock time is {now!r}.")
         w.brake_events(state.commands, SAFE_COMMANDS)
         return w.freeze(SAFE_COMMANDS, state.clock), SAFE_COMMANDS, tuple(w.events)
-    w = _Step(state, now, config)
-    if state.announce:
-        w.emit(EventKind.FAULT, None, RESTART_REASON, Fault.RESTART)
     if state.clock is not None and now < state.clock:
         w.feet = {leg: FootState(last_stamp=fs.last_stamp) for leg, fs in w.feet.items()}
         w.started = now
