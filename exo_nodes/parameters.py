@@ -4,7 +4,9 @@
 ``outer.inner``), with a :class:`ParameterDescriptor` saying what it means and what it allows;
 ``config_from_node(node, SolverOptions)`` reads them back into a validated instance. By default
 ``declare_config`` also registers :func:`on_set_parameters`, so a bad ``ros2 param set`` is refused with a
-one-sentence reason and the node's values always form a valid config.
+one-sentence reason and the node's values always form a valid config. Cross-field rules are those the
+class checks in ``__post_init__`` plus an optional ``validator`` (a function returning one sentence per
+problem, e.g. ``exo_core.brake.validate_config``).
 
 Types (see :mod:`exo_core.docs`): ``float`` -> double (an integer given on the command line or in a
 parameter file, ``-p gain:=2``, is taken as 2.0), ``int`` -> integer, ``bool`` -> bool, ``Enum`` -> string
@@ -30,7 +32,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from enum import Enum
 from typing import Any, TypeVar
 
@@ -48,6 +50,7 @@ from exo_core.docs import Leaf, leaves
 from exo_core.errors import ParameterError
 
 T = TypeVar("T")
+Validator = Callable[[Any], Sequence[str]]  # extra checks of a whole config: one sentence per problem
 
 _TYPES = {"double": Parameter.Type.DOUBLE, "integer": Parameter.Type.INTEGER, "bool": Parameter.Type.BOOL,
           "string": Parameter.Type.STRING}
@@ -97,10 +100,13 @@ def to_parameter_value(value: Any) -> Any:
     return value.value if isinstance(value, Enum) else value
 
 
-def build_config(config_cls: type[T], values: Mapping[str, Any], prefix: str = "") -> T:
+def build_config(config_cls: type[T], values: Mapping[str, Any], prefix: str = "",
+                 validator: Validator | None = None) -> T:
     """Instance of ``config_cls`` from parameter values by dotted name (missing names keep defaults).
 
-    Raises ParameterError with the core's sentence (a value out of range, NaN, a cross-field rule).
+    Raises ParameterError with the core's sentence: a value out of range or NaN
+    (``exo_core.config.validate``), a rule checked by the class itself (``__post_init__``) or by
+    ``validator`` (e.g. ``exo_core.brake.validate_config``: cross-field rules kept outside the class).
     """
     prefix = _dotted(prefix)
 
@@ -117,6 +123,8 @@ def build_config(config_cls: type[T], values: Mapping[str, Any], prefix: str = "
 
     obj: T = make(config_cls, config_cls(), prefix)
     problems = validate(obj, prefix)
+    if not problems and validator is not None:
+        problems = list(validator(obj))
     if problems:
         raise ParameterError(problems[0])
     return obj
@@ -127,11 +135,13 @@ def _converted(leaf_list: list[Leaf], raw: Mapping[str, Any]) -> dict[str, Any]:
     return {name: to_config_value(by_name[name], value) for name, value in raw.items() if name in by_name}
 
 
-def declare_config(node: Node, config: Any, prefix: str = "", *, validate_changes: bool = True) -> None:
+def declare_config(node: Node, config: Any, prefix: str = "", *, validator: Validator | None = None,
+                   validate_changes: bool = True) -> None:
     """Declare one parameter per leaf field of config class or instance ``config`` (its values: defaults).
 
     Start-up overrides are validated first (ParameterError with the core's sentence, nothing declared).
-    With ``validate_changes`` the :func:`on_set_parameters` check of this table is registered on ``node``.
+    With ``validate_changes`` the :func:`on_set_parameters` check of this table (with ``validator``) is
+    registered on ``node``, so the node's values stay a valid config.
     """
     prefix = _dotted(prefix)
     config_cls = config if isinstance(config, type) else type(config)
@@ -140,7 +150,7 @@ def declare_config(node: Node, config: Any, prefix: str = "", *, validate_change
     values = {leaf.name: to_config_value(leaf, leaf.default) for leaf in leaf_list}  # e.g. 0 -> 0.0
     if overrides is not None:
         values.update(_converted(leaf_list, {n: p.value for n, p in overrides.items()}))
-        build_config(config_cls, values, prefix)
+        build_config(config_cls, values, prefix, validator)
     ours = overrides is not None  # the overrides are already in `values`
     for leaf in leaf_list:
         value = to_parameter_value(values[leaf.name])
@@ -150,9 +160,9 @@ def declare_config(node: Node, config: Any, prefix: str = "", *, validate_change
         except (InvalidParameterValueException, InvalidParameterTypeException) as exc:
             raise ParameterError(f"{leaf.name}: {exc}") from None
     if not ours:
-        config_from_node(node, config_cls, prefix)
+        config_from_node(node, config_cls, prefix, validator)
     if validate_changes:
-        node.add_on_set_parameters_callback(on_set_parameters(node, config_cls, prefix))
+        node.add_on_set_parameters_callback(on_set_parameters(node, config_cls, prefix, validator))
 
 
 def undeclared_overrides(node: Node) -> list[str]:
@@ -171,15 +181,16 @@ def _current(node: Node, leaf_list: list[Leaf]) -> dict[str, Any]:
     return raw
 
 
-def config_from_node(node: Node, config_cls: type[T], prefix: str = "") -> T:
+def config_from_node(node: Node, config_cls: type[T], prefix: str = "",
+                     validator: Validator | None = None) -> T:
     """The node's current values of a table declared with :func:`declare_config`, as a valid instance."""
     prefix = _dotted(prefix)
     leaf_list = leaves(config_cls, prefix)
-    return build_config(config_cls, _converted(leaf_list, _current(node, leaf_list)), prefix)
+    return build_config(config_cls, _converted(leaf_list, _current(node, leaf_list)), prefix, validator)
 
 
-def on_set_parameters(node: Node, config_cls: type, prefix: str = "") -> Callable[[list[Parameter]],
-                                                                                   SetParametersResult]:
+def on_set_parameters(node: Node, config_cls: type, prefix: str = "", validator: Validator | None = None
+                      ) -> Callable[[list[Parameter]], SetParametersResult]:
     """An on-set-parameters callback refusing changes that make ``config_cls`` invalid.
 
     The proposed values are merged with the node's current ones and the whole config is validated, so
@@ -194,7 +205,8 @@ def on_set_parameters(node: Node, config_cls: type, prefix: str = "") -> Callabl
         if not proposed:
             return SetParametersResult(successful=True)
         try:
-            build_config(config_cls, _converted(leaf_list, {**_current(node, leaf_list), **proposed}), prefix)
+            merged = {**_current(node, leaf_list), **proposed}
+            build_config(config_cls, _converted(leaf_list, merged), prefix, validator)
         except ParameterError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         return SetParametersResult(successful=True)

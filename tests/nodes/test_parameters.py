@@ -117,6 +117,30 @@ def test_cross_field_rule_and_prefix(ros) -> None:
     assert config_from_node(node, Window, "window") == Window(0.1, 0.2)
 
 
+@dataclass(frozen=True)
+class Band:
+    """A table whose cross-field rule lives outside the class (like exo_core.brake.validate_config)."""
+
+    on: float = param(100.0, "upper threshold", "N", 0.0, 1000.0)
+    off: float = param(40.0, "lower threshold", "N", 0.0, 1000.0)
+
+
+def band_rules(band: Band) -> list[str]:
+    return [] if band.off < band.on else [f"off must be below on ({band.on:g} N), got {band.off:g} N."]
+
+
+def test_validator_for_rules_outside_the_class(ros) -> None:
+    node = ros.node("band")
+    declare_config(node, Band, validator=band_rules)
+    assert set_one(node, "off", 150.0) == (False, "off must be below on (100 N), got 150 N.")
+    assert set_one(node, "on", 200.0) == (True, "")
+    assert set_one(node, "off", 150.0) == (True, "")
+    assert config_from_node(node, Band, validator=band_rules) == Band(200.0, 150.0)
+    bad_start = ros.node("band_bad", parameter_overrides=[Parameter("off", value=500.0)])
+    with pytest.raises(ParameterError, match=r"^off must be below on \(100 N\), got 500 N\.$"):
+        declare_config(bad_start, Band, validator=band_rules)
+
+
 def test_on_set_parameters_helper_alone(ros) -> None:
     node = ros.node("helper")
     declare_config(node, ProbeConfig, validate_changes=False)
