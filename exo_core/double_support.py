@@ -59,6 +59,28 @@ class DSStatus(Enum):
 
 
 @dataclass(frozen=True)
+class DSBrakes:
+    """Which knee brakes hold during the double support.
+
+    The paper's exoskeleton (:meth:`of` ``Case.EXO``): knee 1 (the stance knee) locked through
+    T^- (eq. 24, I1^- is the brake's), knee 2 locked by the brake at the passive impact (I4,
+    eq. 26) and through T^+ (I4^+ is the brake's). The biped alone: none. Other combinations
+    model a brake that is late (the simulated plant with an engagement delay): a knee that is not
+    braked is free at the passive impact (no impulse) and the human's in T^+.
+    """
+
+    knee1_minus: bool
+    knee2_impact: bool
+    knee2_plus: bool
+
+    @classmethod
+    def of(cls, case: Case) -> DSBrakes:
+        """The paper's brakes for ``case``."""
+        on = case is Case.EXO
+        return cls(on, on, on)
+
+
+@dataclass(frozen=True)
 class DSOptions:
     """Options of the double-support problem."""
 
@@ -66,6 +88,7 @@ class DSOptions:
     max_speed: float = 40.0  # search box on every velocity unknown, rad/s or m/s
     max_impulse: float = 800.0  # search box on every impulse unknown, N*s or N*m*s
     knee_constraints_exo: bool = False  # also apply the applicable parts of (44) with the exo
+    brakes: DSBrakes | None = None  # None: the paper's brakes of the case (DSBrakes.of)
 
 
 def joint_energy(impulse: Array, before: Array, after: Array) -> Array:
@@ -86,11 +109,12 @@ def joint_energy(impulse: Array, before: Array, after: Array) -> Array:
 class Layout:
     """Index layout of the unknown vector z for one case."""
 
-    def __init__(self, case: Case) -> None:
+    def __init__(self, case: Case, brakes: DSBrakes | None = None) -> None:
+        brakes = brakes or DSBrakes.of(case)
         names: list[str] = [f"v_minus[{i}]" for i in range(7)]
         names += ["I1m", "I2m", "I3m", "I4m", "I5m", "Ir1x_m", "Ir1y_m"]
         names += [f"v_plus[{i}]" for i in range(7)]
-        if case is Case.EXO:
+        if brakes.knee2_impact:
             names += ["I4_impact"]
         names += ["Ir2x", "Ir2y"]
         names += ["I1p", "I2p", "I3p", "I4p", "I6p", "Ir2x_p", "Ir2y_p"]
@@ -154,7 +178,8 @@ class DoubleSupportProblem:
         self.biped = biped
         self.case = biped.case
         self.options = options or DSOptions()
-        self.layout = L = Layout(biped.case)
+        self.brakes = brakes = self.options.brakes or DSBrakes.of(biped.case)
+        self.layout = L = Layout(biped.case, brakes)
         self.x = np.asarray(x, float)
         self.vb = np.asarray(v_before, float)
         self.va = np.asarray(v_after, float)
@@ -163,7 +188,6 @@ class DoubleSupportProblem:
         J1 = biped.contact_jacobian(self.x, 1)
         J2 = biped.contact_jacobian(self.x, 2)
         D = D_MATRIX
-        exo = self.case is Case.EXO
         rows: list[Array] = []
         rhs: list[Array] = []
         self.equation_of_row: list[str] = []
@@ -188,19 +212,19 @@ class DoubleSupportProblem:
         E = np.zeros((2, n))  # (23)
         E[:, L.vm] = J1
         add(E, np.zeros(2), "23")
-        if exo:  # (24)
+        if brakes.knee1_minus:  # (24)
             e = np.zeros(n)
             e[L.vm] = D[:, 0]
             add(e, np.zeros(1), "24")
         E = np.zeros((7, n))  # (25)
         E[:, L.vp] = A
         E[:, L.vm] = -A
-        if exo:
+        if brakes.knee2_impact:
             assert L.I4 is not None
             E[:, L.I4] = -D[:, 3]
         E[:, L.Ir2] = -J2.T
         add(E, np.zeros(7), "25")
-        if exo:  # (26)
+        if brakes.knee2_impact:  # (26)
             e = np.zeros(n)
             e[L.vp] = D[:, 3]
             add(e, np.zeros(1), "26")
@@ -233,7 +257,6 @@ class DoubleSupportProblem:
     # -- linear functionals -------------------------------------------------------------------
     def _build_functionals(self, J1: Array, J2: Array) -> None:
         L, n, D = self.layout, self.layout.size, D_MATRIX
-        exo = self.case is Case.EXO
         th_minus = np.zeros((6, n))
         th_minus[:, L.vm] = D.T
         th_plus = np.zeros((6, n))
@@ -248,8 +271,9 @@ class DoubleSupportProblem:
             Ip[k, idx] = 1.0
         self.F_theta_minus, self.F_theta_plus, self.F_Im, self.F_Ip = th_minus, th_plus, Im, Ip
         # Joints whose impulses are the human's (0-based joint index).
-        self.human_minus = [1, 2, 3, 4] if exo else [0, 1, 2, 3, 4]
-        self.human_plus = [0, 1, 2, 5] if exo else [0, 1, 2, 3, 5]
+        b = self.brakes
+        self.human_minus = [1, 2, 3, 4] if b.knee1_minus else [0, 1, 2, 3, 4]
+        self.human_plus = [0, 1, 2, 5] if b.knee2_plus else [0, 1, 2, 3, 5]
         # Inequalities G z <= g
         G: list[Array] = []
         gv: list[float] = []
@@ -274,12 +298,15 @@ class DoubleSupportProblem:
         r[L.vp] = -J1[1]
         le(r, 0.0, "V_1y >= 0")
         le(unit(L.Irp[1], -1.0), 0.0, "I_r2y^+ >= 0")
-        if not exo or self.options.knee_constraints_exo:
-            for name, F, j in (("theta1^- >= 0", th_minus, 0), ("theta4^- >= 0", th_minus, 3),
-                               ("theta1^+ >= 0", th_plus, 0), ("theta4^+ >= 0", th_plus, 3)):
-                if exo and name in ("theta1^- >= 0", "theta4^+ >= 0"):
-                    continue  # locked by the brake: identically zero
-                le(-F[j], 0.0, name)
+        # (44) for the biped alone; with the paper's exoskeleton only on request (the paper states
+        # it for the biped alone); with late brakes (plant) for every knee that is free.
+        if b != DSBrakes.of(Case.EXO) or self.options.knee_constraints_exo:
+            for name, F, j, locked in (("theta1^- >= 0", th_minus, 0, b.knee1_minus),
+                                       ("theta4^- >= 0", th_minus, 3, False),
+                                       ("theta1^+ >= 0", th_plus, 0, False),
+                                       ("theta4^+ >= 0", th_plus, 3, b.knee2_impact)):
+                if not locked:  # a locked knee's rate is identically zero
+                    le(-F[j], 0.0, name)
         mu = self.options.friction
         if mu is not None:
             for (ix, iy), label in ((L.Irm, "1"), (L.Ir2, "2"), (L.Irp, "3")):

@@ -67,33 +67,46 @@ class StanceDynamics:
         With ``ankle_torque=False`` Gamma5 = 0 (a passive pinned chain; used to check energy
         conservation).
         """
-        ch = self.chain
-        M = ch.mass_matrix(p)
-        b = ch.bias(p, w)
-        beta = ch.beta
-        w2 = w * w
-        sq, cq = np.sin(p), np.cos(p)
-        g = ch.g
-        mt = ch.total_mass
-        foot = self.biped.model.foot
         if ankle_torque:
-            lx = float(cop_abscissa(t / T, foot.heel, foot.cop_end))
-            ly = foot.ankle_height
-            # r = sum_j beta_j (pdd_j e_perp_j - w_j^2 e_j) + m g y
-            k = beta * (-lx * sq - ly * cq)
-            k0 = float(np.dot(beta * w2, -lx * cq + ly * sq)) + lx * mt * g
-            M = M.copy()
-            M[0, :] -= k
-            rhs = -b
-            rhs[0] += k0
+            M, rhs, k, k0 = self.folded(t, p, w, T)
             a = np.asarray(np.linalg.solve(M, rhs), dtype=float)
             gamma5 = float(k @ a + k0)
         else:
-            a = np.asarray(np.linalg.solve(M, -b), dtype=float)
+            ch = self.chain
+            a = np.asarray(np.linalg.solve(ch.mass_matrix(p), -ch.bias(p, w)), dtype=float)
             gamma5 = 0.0
+        return a, self.ground_reaction(p, w, a), gamma5
+
+    def folded(self, t: float, p: Array, w: Array, T: float) -> tuple[Array, Array, Array, float]:
+        """The flow's linear system ``M a = rhs`` with the COP-law ankle torque folded in.
+
+        The ankle torque Gamma5 = l_x r_y + l_y r_x (eq. 17) is linear in the accelerations
+        through the ground reaction: Gamma5 = k . a + k0. Returns (M (n, n), rhs (n,), k (n,), k0);
+        M is not symmetric (row 0 carries -k). ``t / T`` is clipped to [0, 1].
+        """
+        ch = self.chain
+        M = ch.mass_matrix(p).copy()
+        rhs = -ch.bias(p, w)
+        beta = ch.beta
+        sq, cq = np.sin(p), np.cos(p)
+        foot = self.biped.model.foot
+        lx = float(cop_abscissa(min(max(t / T, 0.0), 1.0), foot.heel, foot.cop_end))
+        ly = foot.ankle_height
+        # r = sum_j beta_j (pdd_j e_perp_j - w_j^2 e_j) + m g y
+        k = beta * (-lx * sq - ly * cq)
+        k0 = float(np.dot(beta * w * w, -lx * cq + ly * sq)) + lx * ch.total_mass * ch.g
+        M[0, :] -= k
+        rhs[0] += k0
+        return M, rhs, k, k0
+
+    def ground_reaction(self, p: Array, w: Array, a: Array) -> Array:
+        """Ground reaction r1 (2,) on the stance foot from the accelerations, N."""
+        beta = self.chain.beta
+        sq, cq = np.sin(p), np.cos(p)
+        w2 = w * w
         rx = float(np.dot(beta, -cq * a + w2 * sq))
-        ry = float(np.dot(beta, -sq * a - w2 * cq)) + mt * g
-        return a, np.array([rx, ry]), gamma5
+        ry = float(np.dot(beta, -sq * a - w2 * cq)) + self.chain.total_mass * self.chain.g
+        return np.array([rx, ry])
 
     def rhs(self, t: float, s: Array, T: float, ankle_torque: bool = True) -> Array:
         """Flow on the augmented state ``s = (p, w, W_ss)``; dW_ss/dt = |Gamma5 * theta5_dot|."""

@@ -1,0 +1,566 @@
+"""The simulated plant: the walker's hybrid dynamics in simulated time, driven by knee-brake commands.
+
+Hybrid pieces, named apart:
+
+* **flow** (:meth:`Plant.flow_accel`): the single support on the stance foot, on the *free*
+  5-angle pinned chain (both knees free) with a Lagrange multiplier per locked knee, so a brake
+  may lock a knee at any angle, not only straight. The multiplier is the brake torque. The human's
+  only torque is the stance ankle torque of the COP law (eqs. 15-17) of the plan's step duration.
+  RK4 with the plan's step, so with the plan's brake pattern the plant retraces the plan.
+* **brake engagement**: a lock command takes effect ``brake_delay`` later (a release at once); a
+  knee locked while it moves is stopped by an inelastic brake impulse (kinetic-energy metric
+  projection, angular momentum about the stance ankle conserved); the energy it dissipates is
+  reported, it is not the human's.
+* **guard** (:meth:`Plant.touchdown_witness`): touchdown when the swing ankle reaches the plan's
+  step length at ground height (``d >= L`` with ``y <= l_y``), or goes deeper than
+  ``scuff_depth`` below its ground height anywhere (an early contact, a stumble). A shallower dip
+  is *scuffing* (the sole slides over the floor) and is ignored: the paper's solution itself dips
+  1.3-2.5 mm below the ground just before T (README, findings), so a pure height guard would end
+  every step ~10 ms early. The crossing time is located by bisection within the RK4 step.
+* **reset map** (:meth:`Plant.impact`): the instantaneous double support with the brakes then in
+  force (:class:`~exo_core.double_support.DSBrakes`). ``ADAPTIVE`` (default): the human re-solves
+  the double support on the actual pre-impact state towards the plan's post-impact joint rates
+  (made consistent with the new stance foot), so velocity errors do not accumulate. ``OPEN_LOOP``:
+  the human applies the planned joint impulses whatever the state; the ground and brake impulses
+  follow from the contacts; each step reports its distance from the planned orbit.
+* **fall**: the plant stops and says why when the stance knee buckles beyond
+  ``fall_knee_flexion``, the hip drops below ``fall_hip_fraction`` of the leg length, the stance
+  foot would leave the ground (r_y < 0), the trunk tips beyond 60 deg, no touchdown comes within
+  ``max_step_factor`` T, or the human cannot produce the double support. It never keeps walking
+  silently.
+
+Coordinates are the stance frame of :mod:`exo_core.model`: q = (stance shin, stance thigh, swing
+thigh, swing shin, trunk), absolute angles from the upward vertical; the stance ankle sits at
+(ankle_x, l_y) in the world.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import Enum
+
+import numpy as np
+
+from .brake import Leg
+from .config import check, param
+from .double_support import (
+    FEASIBILITY_TOL,
+    DSBrakes,
+    DSOptions,
+    DSResult,
+    DSStatus,
+    joint_energy,
+    solve_double_support,
+)
+from .errors import ExoError
+from .gait import GaitResult, GaitSolver
+from .model import D_MATRIX, Array, Biped, Case, swap_legs, up
+from .single_support import StanceDynamics
+
+#: Rows C with C qdot = 0 for a locked knee: stance knee (theta1 = q2 - q1), swing knee (theta4 = q3 - q4).
+#: They equal the columns of D for Gamma1 and Gamma4, so the multipliers are the brake torques.
+KNEE_ROW = {"stance": D_MATRIX[:5, 0], "swing": D_MATRIX[:5, 3]}
+
+
+class ImpulseMode(Enum):
+    """How the human's double-support impulses are chosen."""
+
+    ADAPTIVE = "adaptive"  # re-solved on the actual pre-impact state at each touchdown
+    OPEN_LOOP = "open_loop"  # the planned impulses, whatever the state
+
+
+class PlantEventKind(Enum):
+    """What :meth:`Plant.advance` reports."""
+
+    TOUCHDOWN = "touchdown"  # the guard fired; the impact waits for the next advance() or impact()
+    IMPACT = "impact"  # the double support was applied; the landing leg is the stance leg now
+    KNEE_LOCKED = "knee_locked"
+    KNEE_UNLOCKED = "knee_unlocked"
+    BRAKE_IMPULSE = "brake_impulse"  # a locked knee was moving and the brake stopped it
+    FALL = "fall"
+
+
+@dataclass(frozen=True)
+class PlantConfig:
+    """Parameters of the simulated plant."""
+
+    brake_delay: float = param(0.0, "brake engagement delay: from a lock command to the knee held", "s",
+                               0.0, 0.5)
+    scuff_depth: float = param(0.003, "swing-ankle dip below its ground height ignored as scuffing", "m",
+                               0.0, 0.05)
+    min_swing_fraction: float = param(0.5, "no touchdown before this fraction of the plan's T", "", 0.0, 1.0)
+    max_step_factor: float = param(1.5, "no touchdown within this many times T is a fall", "", 1.0, 10.0)
+    fall_knee_flexion: float = param(30.0, "a stance knee bent beyond this has buckled: a fall", "deg",
+                                     1.0, 120.0)
+    fall_hip_fraction: float = param(0.7, "hip below this fraction of the leg length: a fall", "", 0.1, 1.0)
+    impulses: ImpulseMode = param(ImpulseMode.ADAPTIVE, "the human's double-support impulses")
+    friction: float | None = param(None, "mu of the floor for the re-solved double support (None: no cone)",
+                                   "", 0.0, 10.0)
+
+
+@dataclass(frozen=True)
+class PlantEvent:
+    """Something that happened at simulated time ``time`` (s)."""
+
+    time: float
+    kind: PlantEventKind
+    leg: Leg | None
+    message: str
+
+
+@dataclass(frozen=True)
+class StepRecord:
+    """One completed step: single support on ``stance`` from t_start to t_end (s), then the impact.
+
+    Energies in J (the human's: W_ss of the ankle torque, eq. 31; W_ds of the double support);
+    ``brake_loss`` is kinetic energy the brakes dissipated locking moving knees (J, not the
+    human's); ``drift`` the distance of the step's initial state from the plan's (rad, rad/s, inf
+    norm); ``step_length`` the ankle-to-ankle distance at touchdown (m).
+    """
+
+    index: int
+    stance: Leg
+    t_start: float
+    t_end: float
+    W_ss: float
+    W_ds: float
+    ds_status: DSStatus
+    brake_loss: float
+    drift: float
+    step_length: float
+    ds: DSResult | None = None
+
+    @property
+    def W(self) -> float:
+        """W_ss + W_ds, J."""
+        return self.W_ss + self.W_ds
+
+
+@dataclass
+class PlantSample:
+    """What the plant shows at one instant (for the node's messages).
+
+    ``theta`` the six joint angles of eq. 4 per side (rad), ``theta_dot`` their rates (rad/s),
+    ``effort`` their torques (N*m: brake torques on locked knees, the stance ankle torque, zero at
+    the hips of a ballistic step); ``ground`` the ground reaction on each foot (fx, fy) in N;
+    ``points`` the stick figure in the world (m).
+    """
+
+    time: float
+    stance: Leg
+    theta: dict[str, float]
+    theta_dot: dict[str, float]
+    effort: dict[str, float]
+    ground: dict[Leg, tuple[float, float]]
+    locked: dict[Leg, bool]
+    points: dict[str, tuple[float, float]]
+    fallen: str | None
+
+
+JOINTS = ("knee", "hip", "ankle")
+
+
+def other(leg: Leg) -> Leg:
+    """The other leg."""
+    return Leg.RIGHT if leg is Leg.LEFT else Leg.LEFT
+
+
+@dataclass
+class _State:
+    t: float
+    t_step: float
+    stance: Leg
+    q: Array
+    w: Array
+    ankle_x: float
+    W_ss: float = 0.0
+    brake_loss: float = 0.0
+    locked: dict[Leg, bool] = field(default_factory=lambda: {Leg.LEFT: True, Leg.RIGHT: True})
+    pending: dict[Leg, float] = field(default_factory=dict)  # leg -> time its lock takes effect
+    fallen: str | None = None
+    step_start_time: float = 0.0
+    drift: float = 0.0
+    touchdown_pending: bool = False
+
+
+class Plant:
+    """The walker in simulated time (see module docstring).
+
+    ``solver`` is the planner's :class:`GaitSolver` (model, case, integrator grid); ``plan`` the
+    step it solved. The exoskeleton case obeys :meth:`command_brake`; the biped alone has no
+    brakes (commands are ignored). The walk starts at the plan's initial state on the left foot
+    with both brakes locked except the swing knee (as the brake logic holds them in single support).
+    """
+
+    def __init__(self, solver: GaitSolver, plan: GaitResult, config: PlantConfig | None = None) -> None:
+        self.config = config or PlantConfig()
+        check(self.config)
+        self.solver = solver
+        self.biped = solver.biped
+        self.dyn = StanceDynamics.of(self.biped, knee_locked=False)
+        self.exo = solver.case is Case.EXO
+        self.steps: list[StepRecord] = []
+        self._events: list[PlantEvent] = []  # reported by the next advance()
+        self.set_plan(plan)
+        q0, _, _ = solver.boundary(plan.spec)
+        self._s = _State(0.0, 0.0, Leg.LEFT, q0.copy(), self._planned_w0(), 0.0)
+        self._s.locked = {Leg.LEFT: self.exo, Leg.RIGHT: False}
+
+    # -- plan ---------------------------------------------------------------------------------
+    def set_plan(self, plan: GaitResult) -> None:
+        """Follow ``plan`` from the next step on (the current step keeps its COP law)."""
+        if not plan.success or plan.ds is None:
+            raise ExoError(f"the plant needs a solved gait, got: {plan.message}")
+        self._next_plan = plan
+        if not hasattr(self, "plan"):
+            self._adopt_plan()
+
+    def _adopt_plan(self) -> None:
+        self.plan = self._next_plan
+        T = self.plan.spec.step_duration
+        self.h = T / self.solver.nsteps(T)
+
+    def _planned_w0(self) -> Array:
+        return np.asarray(self.solver.dyn.S @ self.plan.bvp.w0, float)
+
+    # -- brakes -------------------------------------------------------------------------------
+    def command_brake(self, leg: Leg, locked: bool) -> None:
+        """A brake command at the current simulated time: a lock takes effect ``brake_delay`` later."""
+        s = self._s
+        if not self.exo:
+            return
+        if locked:
+            if not s.locked[leg] and leg not in s.pending:
+                s.pending[leg] = s.t + self.config.brake_delay
+        else:
+            s.pending.pop(leg, None)
+            if s.locked[leg]:
+                s.locked[leg] = False
+                self._events.append(PlantEvent(s.t, PlantEventKind.KNEE_UNLOCKED, leg,
+                                               f"{leg.value} knee released ({self._role(leg)} leg)"))
+
+    def _role(self, leg: Leg) -> str:
+        return "stance" if leg is self._s.stance else "swing"
+
+    def _constraints(self) -> Array:
+        rows = [KNEE_ROW[self._role(leg)] for leg in (Leg.LEFT, Leg.RIGHT) if self._s.locked[leg]]
+        return np.array(rows).reshape(-1, 5)
+
+    def _engage_due_brakes(self, events: list[PlantEvent]) -> None:
+        """Mark the knees whose engagement time has come as locked (the impulse that stops them is
+        applied by :meth:`_hold_locked` before the next flow step, or is part of the impact)."""
+        s = self._s
+        for leg, when in sorted(s.pending.items(), key=lambda kv: kv[1]):
+            if when <= s.t + 1e-12:
+                del s.pending[leg]
+                s.locked[leg] = True
+                events.append(PlantEvent(s.t, PlantEventKind.KNEE_LOCKED, leg,
+                                         f"{leg.value} knee locked ({self._role(leg)} leg)"))
+
+    def _hold_locked(self, events: list[PlantEvent]) -> None:
+        """A locked knee that still moves is stopped by an inelastic brake impulse (loss reported)."""
+        loss = self._lock_impulse()
+        if loss > 0.0:
+            self._s.brake_loss += loss
+            events.append(PlantEvent(self._s.t, PlantEventKind.BRAKE_IMPULSE, None,
+                                     f"the brakes stopped a moving knee: {loss:.3g} J dissipated"))
+
+    def _lock_impulse(self) -> float:
+        """Stop the locked knees' relative motion inelastically; returns the kinetic energy lost, J."""
+        s = self._s
+        C = self._constraints()
+        if not len(C) or np.abs(C @ s.w).max() < 1e-12:
+            return 0.0
+        M = self.dyn.chain.mass_matrix(s.q)
+        Minv_Ct = np.linalg.solve(M, C.T)
+        w_new = s.w - Minv_Ct @ np.linalg.solve(C @ Minv_Ct, C @ s.w)
+        loss = 0.5 * float(s.w @ M @ s.w - w_new @ M @ w_new)
+        s.w = w_new
+        return loss
+
+    # -- flow ---------------------------------------------------------------------------------
+    def flow_accel(self, t_step: float, q: Array, w: Array, C: Array) -> tuple[Array, Array, Array, float]:
+        """(accelerations (5,), brake torques of the rows of C, ground reaction (2,), Gamma5)."""
+        M, rhs, k, k0 = self.dyn.folded(t_step, q, w, self.plan.spec.step_duration)
+        m = len(C)
+        if m:
+            K = np.zeros((5 + m, 5 + m))
+            K[:5, :5] = M
+            K[:5, 5:] = -C.T
+            K[5:, :5] = C
+            sol = np.linalg.solve(K, np.concatenate([rhs, np.zeros(m)]))
+            a, lam = sol[:5], sol[5:]
+        else:
+            a, lam = np.linalg.solve(M, rhs), np.zeros(0)
+        return a, lam, self.dyn.ground_reaction(q, w, a), float(k @ a + k0)
+
+    def _rk4(self, q: Array, w: Array, t: float, h: float, C: Array) -> tuple[Array, Array, float]:
+        def f(tt: float, qq: Array, ww: Array) -> tuple[Array, Array, float]:
+            a, _, _, g5 = self.flow_accel(tt, qq, ww, C)
+            return ww, a, abs(g5 * ww[0])
+
+        k1 = f(t, q, w)
+        k2 = f(t + h / 2, q + h / 2 * k1[0], w + h / 2 * k1[1])
+        k3 = f(t + h / 2, q + h / 2 * k2[0], w + h / 2 * k2[1])
+        k4 = f(t + h, q + h * k3[0], w + h * k3[1])
+        q_new = q + h / 6 * (k1[0] + 2 * k2[0] + 2 * k3[0] + k4[0])
+        w_new = w + h / 6 * (k1[1] + 2 * k2[1] + 2 * k3[1] + k4[1])
+        return q_new, w_new, h / 6 * (k1[2] + 2 * k2[2] + 2 * k3[2] + k4[2])
+
+    # -- guard --------------------------------------------------------------------------------
+    def touchdown_witness(self, q: Array) -> tuple[float, float]:
+        """(height of the swing ankle above l_y, its distance ahead of the stance ankle), m."""
+        x, y = self.dyn.swing_ankle(q)
+        return float(y - self.biped.model.foot.ankle_height), float(x)
+
+    def _touching(self, q: Array) -> bool:
+        g, d = self.touchdown_witness(q)
+        return g <= -self.config.scuff_depth or (g <= 1e-9 and d >= self.plan.spec.step_length - 1e-9)
+
+    # -- fall ---------------------------------------------------------------------------------
+    def _fall_reason(self, q: Array, r: Array) -> str | None:
+        cfg = self.config
+        flex = math.degrees(q[1] - q[0])
+        if abs(flex) > cfg.fall_knee_flexion:
+            return (f"the {self._s.stance.value} (stance) knee buckled: {flex:.1f} deg "
+                    f"(limit {cfg.fall_knee_flexion:g} deg)")
+        hip_y = float(self.biped.hip_from_stance(q)[1])
+        if hip_y < cfg.fall_hip_fraction * self.biped.leg_length:
+            return f"the hip dropped to {hip_y:.3f} m"
+        if r[1] < 0.0:
+            return f"the stance foot would leave the ground (vertical reaction {r[1]:.1f} N)"
+        if abs(math.degrees(q[4])) > 60.0:
+            return f"the trunk tipped over ({math.degrees(q[4]):.1f} deg)"
+        if self._s.t_step > cfg.max_step_factor * self.plan.spec.step_duration:
+            return (f"no touchdown within {cfg.max_step_factor:g} T = "
+                    f"{cfg.max_step_factor * self.plan.spec.step_duration:.3f} s")
+        return None
+
+    # -- stepping -----------------------------------------------------------------------------
+    @property
+    def time(self) -> float:
+        """Simulated time, s."""
+        return self._s.t
+
+    @property
+    def fallen(self) -> str | None:
+        """Why the walker fell, or None."""
+        return self._s.fallen
+
+    @property
+    def stance(self) -> Leg:
+        """The current stance leg."""
+        return self._s.stance
+
+    def locked(self, leg: Leg) -> bool:
+        """Whether that knee's brake holds now."""
+        return self._s.locked[leg]
+
+    def advance(self, duration: float) -> list[PlantEvent]:
+        """Integrate ``duration`` seconds of simulated time (stops early at a fall)."""
+        if not (math.isfinite(duration) and duration >= 0.0):
+            raise ExoError(f"duration must be a finite number of seconds >= 0, got {duration!r}.")
+        events, self._events = self._events, []
+        s = self._s
+        t_end = s.t + duration
+        if s.touchdown_pending and s.fallen is None:
+            events.extend(self.impact())
+        while s.fallen is None and s.t < t_end - 1e-12:
+            self._engage_due_brakes(events)
+            self._hold_locked(events)
+            h = min(self.h, t_end - s.t)
+            nxt = [when for when in s.pending.values() if when > s.t]
+            if nxt:
+                h = min(h, min(nxt) - s.t)
+            C = self._constraints()
+            q, w, dW = self._rk4(s.q, s.w, s.t_step, h, C)
+            swing_long_enough = s.t_step + h >= self.config.min_swing_fraction * self.plan.spec.step_duration
+            if swing_long_enough and self._touching(q):
+                h = self._locate(h, C)
+                q, w, dW = self._rk4(s.q, s.w, s.t_step, h, C)
+                s.q, s.w, s.t, s.t_step, s.W_ss = q, w, s.t + h, s.t_step + h, s.W_ss + dW
+                s.touchdown_pending = True
+                g, d = self.touchdown_witness(s.q)
+                swing = other(s.stance)
+                events.append(PlantEvent(s.t, PlantEventKind.TOUCHDOWN, swing,
+                                         f"{swing.value} foot down at step length {d:.4f} m "
+                                         f"(ankle {1e3 * g:+.2f} mm) after {s.t_step:.4f} s"))
+                break
+            s.q, s.w, s.t, s.t_step, s.W_ss = q, w, s.t + h, s.t_step + h, s.W_ss + dW
+            _, _, r, _ = self.flow_accel(s.t_step, s.q, s.w, C)
+            why = self._fall_reason(s.q, r)
+            if why is not None:
+                s.fallen = why
+                events.append(PlantEvent(s.t, PlantEventKind.FALL, s.stance, why))
+        return events
+
+    def _locate(self, h: float, C: Array) -> float:
+        """Smallest sub-step (bisection, 1e-9 s) after which the guard holds."""
+        s = self._s
+        lo, hi = 0.0, h
+        while hi - lo > 1e-9:
+            mid = 0.5 * (lo + hi)
+            if self._touching(self._rk4(s.q, s.w, s.t_step, mid, C)[0]):
+                hi = mid
+            else:
+                lo = mid
+        return hi
+
+    # -- reset map ----------------------------------------------------------------------------
+    @property
+    def touchdown_pending(self) -> bool:
+        """True between a TOUCHDOWN and its impact (a node publishes the contact and waits for the
+        brake logic's answer here: the impact uses the brakes in force when it is applied)."""
+        return self._s.touchdown_pending
+
+    def impact(self) -> list[PlantEvent]:
+        """The double support at the touchdown state; the swing leg becomes the stance leg."""
+        s = self._s
+        if not s.touchdown_pending:
+            raise ExoError("impact() needs a pending touchdown (advance() stops at one).")
+        s.touchdown_pending = False
+        pre: list[PlantEvent] = []
+        self._engage_due_brakes(pre)
+        b = self.biped
+        x, v_b = b.full_state(s.q, s.w)
+        g, d = self.touchdown_witness(s.q)
+        swing = other(s.stance)
+        brakes = DSBrakes(s.locked[s.stance], s.locked[swing], s.locked[swing]) if self.exo \
+            else DSBrakes(False, False, False)
+        plan = self.plan
+        # planned post-impact joint rates, made consistent with the new stance foot at the actual state
+        q_next = swap_legs(s.q)
+        _, v_next = b.full_state(q_next, swap_legs(plan.v_a[:5]))
+        v_a = swap_legs(v_next)
+        _ = g
+        if self.config.impulses is ImpulseMode.ADAPTIVE:
+            ds = solve_double_support(b, x, v_b, v_a, DSOptions(friction=self.config.friction, brakes=brakes))
+            ok = ds.status is not DSStatus.INFEASIBLE
+            v_after = ds.v_after if ok else v_b
+            W_ds, status = (ds.W_ds if ok else float("nan")), ds.status
+        else:
+            assert plan.ds is not None
+            v_after, W_ds, status, ok = apply_planned_impulses(b, x, v_b, plan.ds, brakes)
+            ds = None
+        self.steps.append(StepRecord(len(self.steps), s.stance, s.step_start_time, s.t, s.W_ss, W_ds, status,
+                                     s.brake_loss, s.drift, d, ds))
+        held = ", ".join(f"{leg.value} knee {'locked' if s.locked[leg] else 'free'}"
+                         for leg in (Leg.LEFT, Leg.RIGHT))
+        events = pre + [PlantEvent(s.t, PlantEventKind.IMPACT, swing,
+                             f"step {len(self.steps)} on the {s.stance.value} foot: W_ss {s.W_ss:.2f} J, "
+                             f"W_ds {W_ds:.2f} J ({held} at the impact)")]
+        if not ok:
+            why = ds.message if ds is not None else "a ground impulse would pull"
+            s.fallen = f"the human cannot produce the double support from this state ({why})"
+            events.append(PlantEvent(s.t, PlantEventKind.FALL, swing, s.fallen))
+            return events
+        # relabel: the landing leg is the new stance leg
+        s.ankle_x += d
+        s.q = q_next
+        s.w = np.asarray(swap_legs(v_after[:5]), float)
+        s.stance = swing
+        s.t_step = 0.0
+        s.W_ss = 0.0
+        s.brake_loss = 0.0  # a brake still holding a knee the impulses moved acts at the next advance()
+        s.step_start_time = s.t
+        if self._next_plan is not self.plan:
+            self._adopt_plan()
+        q0, _, _ = self.solver.boundary(self.plan.spec)
+        s.drift = float(max(np.abs(s.q - q0).max(), np.abs(s.w - self._planned_w0()).max()))
+        return events
+
+    # -- output -------------------------------------------------------------------------------
+    def sample(self) -> PlantSample:
+        """The joint state, torques, ground reactions and stick figure now."""
+        s = self._s
+        C = self._constraints()
+        a, lam, r, g5 = self.flow_accel(s.t_step, s.q, s.w, C)
+        x, v = self.biped.full_state(s.q, s.w)
+        th = D_MATRIX.T @ x
+        thd = D_MATRIX.T @ v
+        st, sw = s.stance, other(s.stance)
+        theta = {f"{st.value}_knee": th[0], f"{st.value}_hip": th[1], f"{sw.value}_hip": th[2],
+                 f"{sw.value}_knee": th[3], f"{st.value}_ankle": th[4], f"{sw.value}_ankle": th[5]}
+        theta_dot = {f"{st.value}_knee": thd[0], f"{st.value}_hip": thd[1], f"{sw.value}_hip": thd[2],
+                     f"{sw.value}_knee": thd[3], f"{st.value}_ankle": thd[4], f"{sw.value}_ankle": thd[5]}
+        effort = {name: 0.0 for name in theta}
+        rows = [leg for leg in (Leg.LEFT, Leg.RIGHT) if s.locked[leg]]
+        for leg, tau in zip(rows, lam, strict=True):
+            effort[f"{leg.value}_knee"] = float(tau)
+        effort[f"{st.value}_ankle"] = g5
+        b = self.biped
+        ankle = np.array([s.ankle_x, b.model.foot.ankle_height])
+        hip = b.hip_from_stance(s.q, ankle)
+        pts = {"hip": hip, f"{st.value}_ankle": ankle, f"{st.value}_knee": ankle + b.l_shin * up(s.q[0]),
+               f"{sw.value}_knee": hip - b.l_thigh * up(s.q[2]),
+               f"{sw.value}_ankle": hip - b.l_thigh * up(s.q[2]) - b.l_shin * up(s.q[3]),
+               "trunk_top": hip + b.l_trunk * up(s.q[4])}
+        return PlantSample(s.t, st, {k: float(v) for k, v in theta.items()},
+                           {k: float(v) for k, v in theta_dot.items()}, effort,
+                           {st: (float(r[0]), float(r[1])), sw: (0.0, 0.0)}, dict(s.locked),
+                           {k: (float(p[0]), float(p[1])) for k, p in pts.items()}, s.fallen)
+
+
+def apply_planned_impulses(biped: Biped, x: Array, v_b: Array, plan: DSResult,
+                           brakes: DSBrakes) -> tuple[Array, float, DSStatus, bool]:
+    """Open loop: the plan's human joint impulses applied at state (x, v_b).
+
+    Each sub-phase is a square linear system: the velocity after it, the ground impulse of the
+    foot on the ground, the ankle impulse tied to it by the COP position (eqs. 22, 29) and the
+    brake impulses of the locked knees, given the human's joint impulses. Returns (xdot^a, the
+    human's energy J, status, feasible) where feasible is False when a ground impulse would pull.
+    """
+    b = biped
+    foot = b.model.foot
+    A = b.mass_matrix(x)
+    D = D_MATRIX
+    J1, J2 = b.contact_jacobian(x, 1), b.contact_jacobian(x, 2)
+
+    def phase(v0: Array, human: Array, J: Array, ankle: int | None, lever: tuple[float, float],
+              locked: list[int]) -> tuple[Array, Array, float]:
+        # unknowns: v (7), I_r (2), ankle impulse (0/1), brake impulses (len(locked))
+        na = 0 if ankle is None else 1
+        n = 7 + 2 + na + len(locked)
+        E = np.zeros((n, n))
+        f = np.zeros(n)
+        E[:7, :7] = A
+        E[:7, 7:9] = -J.T
+        if ankle is not None:
+            E[:7, 9] = -D[:, ankle]
+        for i, j in enumerate(locked):
+            E[:7, 9 + na + i] = -D[:, j]
+        f[:7] = A @ v0 + D @ human
+        E[7:9, :7] = J
+        row = 9
+        if ankle is not None:  # ankle impulse = moment of the ground impulse about the ankle
+            E[row, 9] = 1.0
+            E[row, 8] = -lever[0]
+            E[row, 7] = -lever[1]
+            row += 1
+        for j in locked:
+            E[row, :7] = D[:, j]
+            row += 1
+        z = np.linalg.solve(E, f)
+        ankle_impulse = float(z[9]) if ankle is not None else 0.0
+        return np.asarray(z[:7], float), np.asarray(z[7:9], float), ankle_impulse
+
+    Im = np.array(plan.impulses_minus, float)
+    Ip = np.array(plan.impulses_plus, float)
+    human_m = Im.copy()
+    human_m[4] = 0.0  # ankle 1: from the ground impulse (eq. 22)
+    if brakes.knee1_minus:
+        human_m[0] = 0.0
+    v_m, I1, human_m[4] = phase(v_b, human_m, J1, 4, (foot.cop_end, foot.ankle_height),
+                                [0] if brakes.knee1_minus else [])
+    v_p, I2, _ = phase(v_m, np.zeros(6), J2, None, (0.0, 0.0), [3] if brakes.knee2_impact else [])
+    human_p = Ip.copy()
+    human_p[5] = 0.0  # ankle 2: from the ground impulse (eq. 29)
+    if brakes.knee2_plus:
+        human_p[3] = 0.0
+    v_a, I3, human_p[5] = phase(v_p, human_p, J2, 5, (-foot.heel, foot.ankle_height),
+                                [3] if brakes.knee2_plus else [])
+    th_b, th_m, th_p, th_a = (D.T @ v for v in (v_b, v_m, v_p, v_a))
+    W = float(np.sum(joint_energy(human_m, th_b, th_m)) + np.sum(joint_energy(human_p, th_p, th_a)))
+    feasible = bool(min(I1[1], I2[1], I3[1]) >= -FEASIBILITY_TOL)
+    return v_a, W, (DSStatus.OPTIMAL if feasible else DSStatus.INFEASIBLE), feasible
