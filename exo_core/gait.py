@@ -216,11 +216,17 @@ class GaitSolver:
         self._recorded: tuple[tuple[GaitSpec, bytes], Array] | None = None
 
     # -- boundary configurations ---------------------------------------------------------------
-    def boundary(self, spec: GaitSpec) -> tuple[Array, Array, Array]:
-        """(q(0), p(0), p(T)): 5 angles at t = 0 and the reduced start/end configurations."""
+    def boundary(self, spec: GaitSpec, start: Array | None = None) -> tuple[Array, Array, Array]:
+        """(q(0), p(0), p(T)): 5 angles at t = 0 and the reduced start/end configurations.
+
+        ``start`` (5 angles) replaces the boundary configuration at t = 0 (a step re-planned from
+        where the walker actually is; with the exoskeleton its stance knee is taken as locked
+        straight, q2 := q1)."""
         a = math.asin(spec.step_length / (2.0 * self.biped.leg_length))
         tr = math.radians(spec.trunk_angle)
-        q0 = np.array([a, a, -a, -a, tr])
+        q0 = np.array([a, a, -a, -a, tr]) if start is None else np.array(start, float)
+        if start is not None and self.case is Case.EXO:
+            q0[1] = q0[0]
         qT = np.array([-a, -a, a, a, tr])
         sel = [0, 2, 3, 4] if self.case is Case.EXO else [0, 1, 2, 3, 4]
         return q0, q0[sel], qT[sel]
@@ -247,16 +253,16 @@ class GaitSolver:
         return out
 
     # -- flow ------------------------------------------------------------------------------------
-    def integrate(self, spec: GaitSpec, w0: Array, record: bool = False) -> Array:
+    def integrate(self, spec: GaitSpec, w0: Array, record: bool = False, start: Array | None = None) -> Array:
         """Final (1, 2n+1) or every (nsteps+1, 2n+1) augmented state (p, pdot, W_ss) of the flow from
         the start of the step. The last recorded run is cached (features, trajectory and the
         energy of one solution share it)."""
         w0 = np.asarray(w0, float)
-        key = (spec, w0.tobytes())
+        key = (spec, w0.tobytes() + (b"" if start is None else np.asarray(start, float).tobytes()))
         if self._recorded is not None and self._recorded[0] == key:
             states = self._recorded[1]
             return states if record else states[-1:]
-        _, p0, _ = self.boundary(spec)
+        _, p0, _ = self.boundary(spec, start)
         out = np.asarray(fastflow.integrate(p0, w0, spec.step_duration, self.nsteps(spec.step_duration),
                                             *self._consts, True, record))
         if record:
@@ -271,10 +277,10 @@ class GaitSolver:
         n = self.dyn.n
         return np.asarray(final[:n] - pT), np.asarray(J)
 
-    def residual(self, spec: GaitSpec, w0: Array) -> Array:
+    def residual(self, spec: GaitSpec, w0: Array, start: Array | None = None) -> Array:
         """Shooting residual p(T) - p_T (n,) only."""
-        _, _, pT = self.boundary(spec)
-        return np.asarray(self.integrate(spec, w0)[0, : self.dyn.n] - pT)
+        _, _, pT = self.boundary(spec, start)
+        return np.asarray(self.integrate(spec, w0, start=start)[0, : self.dyn.n] - pT)
 
     def newton(self, spec: GaitSpec, w0: Array) -> tuple[Array, float, int]:
         """Trust-region (Powell hybrid, dogleg) Newton on the shooting residual from ``w0``.
@@ -301,9 +307,9 @@ class GaitSolver:
         return w, (res if np.isfinite(res) else float("inf")), int(getattr(sol, "njev", 0))
 
     # -- multiple shooting (warm starts) --------------------------------------------------------
-    def node_states(self, spec: GaitSpec, w0: Array) -> Array:
+    def node_states(self, spec: GaitSpec, w0: Array, start: Array | None = None) -> Array:
         """States (p, pdot) at the multiple-shooting nodes t = kT/M, k = 0..M, shape (M+1, 2n)."""
-        states = self.integrate(spec, w0, record=True)
+        states = self.integrate(spec, w0, record=True, start=start)
         k = self.nsteps(spec.step_duration) // self.options.shooting_segments
         return np.asarray(states[::k, : 2 * self.dyn.n])
 
@@ -315,11 +321,12 @@ class GaitSolver:
         nodes[:, self.dyn.n:] *= warm.spec.step_duration / spec.step_duration
         return nodes
 
-    def _segments(self, spec: GaitSpec, X: Array, coarse: bool) -> tuple[Array, Array, Array]:
+    def _segments(self, spec: GaitSpec, X: Array, coarse: bool, start: Array | None = None
+                  ) -> tuple[Array, Array, Array]:
         """(node states Y0 (M, 2n+1), segment ends (M, 2n+1), sensitivities (M, 2n+1, 2n) if coarse)."""
         n, M = self.dyn.n, self.options.shooting_segments
         T = spec.step_duration
-        _, p0, _ = self.boundary(spec)
+        _, p0, _ = self.boundary(spec, start)
         steps = self.nsteps(T) // M
         Y0 = np.zeros((M, 2 * n + 1))
         Y0[0, :n] = p0
@@ -335,19 +342,19 @@ class GaitSolver:
         n, M = self.dyn.n, self.options.shooting_segments
         return np.concatenate([nodes[0, n:2 * n], nodes[1:M].ravel()])
 
-    def shooting_residual(self, spec: GaitSpec, X: Array) -> Array:
+    def shooting_residual(self, spec: GaitSpec, X: Array, start: Array | None = None) -> Array:
         """Continuity at the interior nodes (2n each) and the final angles (n), on the flow's grid."""
         n = self.dyn.n
-        _, _, pT = self.boundary(spec)
-        Y0, ends, _ = self._segments(spec, X, coarse=False)
+        _, _, pT = self.boundary(spec, start)
+        Y0, ends, _ = self._segments(spec, X, False, start)
         return np.concatenate([(ends[:-1, :2 * n] - Y0[1:, :2 * n]).ravel(), ends[-1, :n] - pT])
 
-    def shooting_jacobian(self, spec: GaitSpec, X: Array) -> tuple[Array, Array]:
+    def shooting_jacobian(self, spec: GaitSpec, X: Array, start: Array | None = None) -> tuple[Array, Array]:
         """Jacobian of :meth:`shooting_residual` (block bidiagonal, forward differences on the coarse
         grid) and the segment sensitivities S (M, 2n+1, 2n)."""
         n, M = self.dyn.n, self.options.shooting_segments
         m2 = 2 * n
-        _, _, S = self._segments(spec, X, coarse=True)
+        _, _, S = self._segments(spec, X, True, start)
         J = np.zeros((len(X), len(X)))
         first = m2 if M > 1 else n
         J[:first, :n] = S[0][:first, n:m2]
@@ -357,7 +364,8 @@ class GaitSolver:
             J[m2 * (k - 1): m2 * k, n + m2 * (k - 1): n + m2 * k] -= np.eye(m2)
         return J, S
 
-    def multiple_shooting(self, spec: GaitSpec, nodes: Array) -> tuple[Array, float, int]:
+    def multiple_shooting(self, spec: GaitSpec, nodes: Array, start: Array | None = None
+                          ) -> tuple[Array, float, int]:
         """Damped Newton on the multiple-shooting residual from the node guess (M+1, 2n).
 
         Unknowns: the initial rates and the interior node states; equations: continuity at the
@@ -373,7 +381,7 @@ class GaitSolver:
         X = self.shooting_unknowns(nodes)
 
         def residual(X: Array) -> Array:
-            return self.shooting_residual(spec, X)
+            return self.shooting_residual(spec, X, start)
 
         R = residual(X)
         norm = float(np.abs(R).max()) if np.all(np.isfinite(R)) else np.inf
@@ -382,7 +390,7 @@ class GaitSolver:
         tol = 1e-2 * self.options.newton_tol
         while it < self.options.max_iterations and tol < norm < np.inf:
             it += 1
-            J, S = self.shooting_jacobian(spec, X)
+            J, S = self.shooting_jacobian(spec, X, start)
             try:
                 dX = np.linalg.solve(J, -R)
             except np.linalg.LinAlgError:
@@ -399,24 +407,46 @@ class GaitSolver:
                 break
             X, R, norm = X + lam * dX, Rn, nn
         w = X[:n].copy()
-        if S is None or not np.isfinite(norm):
+        if not np.isfinite(norm):
             return w, float("inf"), it
+        if S is None:  # the guess was already a root
+            S = self.shooting_jacobian(spec, X, start)[1]
         # single-shooting polish: d p(T) / d w0 is the product of the segment sensitivities
         Jss = S[0][:m2, n:m2]
         for k in range(1, M):
             Jss = S[k][:m2, :m2] @ Jss
         Jss = Jss[:n]
-        res = self.residual(spec, w)
+        res = self.residual(spec, w, start)
         for _ in range(3):
             if not np.all(np.isfinite(res)) or float(np.abs(res).max()) < tol:
                 break
             w_new = w - np.linalg.solve(Jss, res)
-            res_new = self.residual(spec, w_new)
+            res_new = self.residual(spec, w_new, start)
             if not np.all(np.isfinite(res_new)) or np.abs(res_new).max() >= np.abs(res).max():
                 break
             w, res = w_new, res_new
         r = float(np.abs(res).max())
         return w, (r if np.isfinite(r) else float("inf")), it
+
+    def replan_from(self, spec: GaitSpec, start: Array, warm: BVPResult) -> BVPResult:
+        """The step re-planned from the configuration ``start`` (5 angles, stance frame) to the
+        boundary configuration at T, by multiple shooting from the neighbouring solution ``warm``.
+
+        What the simulated human does at each touchdown (the plant): plan the next single support
+        from where it is, so configuration errors do not grow along the unstable ballistic orbit.
+        The result is not checked for human-likeness (it is a correction of a human-like step).
+        """
+        nodes = self.warm_nodes(spec, warm)
+        _, p0, _ = self.boundary(spec, start)
+        nodes[0, : self.dyn.n] = p0
+        w, res, it = self.multiple_shooting(spec, nodes, start)
+        if not (res < self.options.newton_tol and np.all(np.isfinite(w))):
+            return BVPResult(False, BVPStatus.NOT_CONVERGED,
+                             "the step could not be re-planned from the actual configuration "
+                             f"(residual {res:.2g})",
+                             w, res, it, spec=spec)
+        return BVPResult(True, BVPStatus.CONVERGED, "re-planned from the actual configuration", w, res, it,
+                         spec=spec, nodes=self.node_states(spec, w, start))
 
     def features(self, spec: GaitSpec, w0: Array) -> Features:
         """Features of the motion from ``w0`` (see :class:`Features`)."""

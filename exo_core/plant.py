@@ -54,7 +54,7 @@ from .double_support import (
     solve_double_support,
 )
 from .errors import ExoError
-from .gait import GaitResult, GaitSolver
+from .gait import BVPResult, GaitResult, GaitSolver
 from .model import D_MATRIX, Array, Biped, Case, swap_legs, up
 from .single_support import StanceDynamics
 
@@ -64,10 +64,16 @@ KNEE_ROW = {"stance": D_MATRIX[:5, 0], "swing": D_MATRIX[:5, 3]}
 
 
 class ImpulseMode(Enum):
-    """How the human's double-support impulses are chosen."""
+    """How the simulated human chooses its double-support impulses at each touchdown."""
 
-    ADAPTIVE = "adaptive"  # re-solved on the actual pre-impact state at each touchdown
-    OPEN_LOOP = "open_loop"  # the planned impulses, whatever the state
+    #: re-plan the next single support from the actual configuration, then solve the double
+    #: support on the actual pre-impact state towards that plan's initial rates (default)
+    ADAPTIVE = "adaptive"
+    #: solve the double support on the actual pre-impact state towards the *planned* initial rates
+    #: (velocity errors are reset, configuration errors are not: they grow along the unstable orbit)
+    RESOLVE = "resolve"
+    #: apply the planned impulses, whatever the state
+    OPEN_LOOP = "open_loop"
 
 
 class PlantEventKind(Enum):
@@ -95,6 +101,9 @@ class PlantConfig:
                                      1.0, 120.0)
     fall_hip_fraction: float = param(0.7, "hip below this fraction of the leg length: a fall", "", 0.1, 1.0)
     impulses: ImpulseMode = param(ImpulseMode.ADAPTIVE, "the human's double-support impulses")
+    stand_time: float = param(1.0, "standing still in double support before the first step (a brake "
+                              "logic must see a consistent contact pattern before it frees a knee)", "s",
+                              0.0, 600.0)
     friction: float | None = param(None, "mu of the floor for the re-solved double support (None: no cone)",
                                    "", 0.0, 10.0)
 
@@ -182,6 +191,7 @@ class _State:
     step_start_time: float = 0.0
     drift: float = 0.0
     touchdown_pending: bool = False
+    standing: bool = False
 
 
 class Plant:
@@ -203,9 +213,19 @@ class Plant:
         self.steps: list[StepRecord] = []
         self._events: list[PlantEvent] = []  # reported by the next advance()
         self.set_plan(plan)
+        self.start: StepRecord | None = None  # the push-off from standing (its W_ds is the start cost)
         q0, _, _ = solver.boundary(plan.spec)
-        self._s = _State(0.0, 0.0, Leg.LEFT, q0.copy(), self._planned_w0(), 0.0)
-        self._s.locked = {Leg.LEFT: self.exo, Leg.RIGHT: False}
+        if self.config.stand_time > 0.0:
+            # standing in the touchdown posture of a virtual step on the right foot: the right foot
+            # behind, the left L in front; at stand_time the human pushes off into the plan's first
+            # step on the left foot (the reset map from rest)
+            q_stand = swap_legs(q0)
+            self._s = _State(0.0, 0.0, Leg.RIGHT, q_stand, np.zeros(5), -plan.spec.step_length)
+            self._s.standing = True
+            self._s.locked = {Leg.LEFT: self.exo, Leg.RIGHT: self.exo}
+        else:
+            self._s = _State(0.0, 0.0, Leg.LEFT, q0.copy(), self._planned_w0(), 0.0)
+            self._s.locked = {Leg.LEFT: self.exo, Leg.RIGHT: False}
 
     # -- plan ---------------------------------------------------------------------------------
     def set_plan(self, plan: GaitResult) -> None:
@@ -213,6 +233,7 @@ class Plant:
         if not plan.success or plan.ds is None:
             raise ExoError(f"the plant needs a solved gait, got: {plan.message}")
         self._next_plan = plan
+        self._last_bvp: BVPResult | None = None
         if not hasattr(self, "plan"):
             self._adopt_plan()
 
@@ -366,6 +387,14 @@ class Plant:
         t_end = s.t + duration
         if s.touchdown_pending and s.fallen is None:
             events.extend(self.impact())
+        if s.standing:
+            s.t = min(t_end, self.config.stand_time)
+            self._engage_due_brakes(events)
+            if s.t >= self.config.stand_time - 1e-12:
+                s.touchdown_pending = True
+                events.append(PlantEvent(s.t, PlantEventKind.TOUCHDOWN, Leg.LEFT,
+                                         "push-off from standing into the first step"))
+            return events
         while s.fallen is None and s.t < t_end - 1e-12:
             self._engage_due_brakes(events)
             self._hold_locked(events)
@@ -429,12 +458,29 @@ class Plant:
         brakes = DSBrakes(s.locked[s.stance], s.locked[swing], s.locked[swing]) if self.exo \
             else DSBrakes(False, False, False)
         plan = self.plan
-        # planned post-impact joint rates, made consistent with the new stance foot at the actual state
+        # post-impact joint rates: the plan's, or re-planned from here (ADAPTIVE); consistent with the
+        # new stance foot at the actual configuration
         q_next = swap_legs(s.q)
-        _, v_next = b.full_state(q_next, swap_legs(plan.v_a[:5]))
+        w_next = swap_legs(plan.v_a[:5])
+        mode = self.config.impulses
+        replan_note = ""
+        if mode is ImpulseMode.ADAPTIVE:
+            nxt = self._next_plan
+            replan = self.solver.replan_from(nxt.spec, q_next, self._last_bvp or nxt.bvp)
+            if replan.success:
+                w_next = self.solver.dyn.S @ replan.w0
+                self._last_bvp = replan
+            else:
+                replan_note = f"; {replan.message}, the planned rates are used"
+        _, v_next = b.full_state(q_next, w_next)
         v_a = swap_legs(v_next)
         _ = g
-        if self.config.impulses is ImpulseMode.ADAPTIVE:
+        if s.standing:
+            # the start: the walker is set going at the first step's initial rates; the push-off
+            # from standing (both feet pushing) is not one of the paper's phases and is not modelled
+            v_after, W_ds, status, ok, ds = v_a, 0.0, DSStatus.OPTIMAL, True, None
+            replan_note += "; start from standing (push-off not modelled, no energy counted)"
+        elif mode is not ImpulseMode.OPEN_LOOP:
             ds = solve_double_support(b, x, v_b, v_a, DSOptions(friction=self.config.friction, brakes=brakes))
             ok = ds.status is not DSStatus.INFEASIBLE
             v_after = ds.v_after if ok else v_b
@@ -443,13 +489,18 @@ class Plant:
             assert plan.ds is not None
             v_after, W_ds, status, ok = apply_planned_impulses(b, x, v_b, plan.ds, brakes)
             ds = None
-        self.steps.append(StepRecord(len(self.steps), s.stance, s.step_start_time, s.t, s.W_ss, W_ds, status,
-                                     s.brake_loss, s.drift, d, ds))
+        record = StepRecord(len(self.steps), s.stance, s.step_start_time, s.t, s.W_ss, W_ds, status,
+                            s.brake_loss, s.drift, d, ds)
+        if s.standing:
+            self.start = record
+            s.standing = False
+        else:
+            self.steps.append(record)
         held = ", ".join(f"{leg.value} knee {'locked' if s.locked[leg] else 'free'}"
                          for leg in (Leg.LEFT, Leg.RIGHT))
         events = pre + [PlantEvent(s.t, PlantEventKind.IMPACT, swing,
                              f"step {len(self.steps)} on the {s.stance.value} foot: W_ss {s.W_ss:.2f} J, "
-                             f"W_ds {W_ds:.2f} J ({held} at the impact)")]
+                             f"W_ds {W_ds:.2f} J ({held} at the impact){replan_note}")]
         if not ok:
             why = ds.message if ds is not None else "a ground impulse would pull"
             s.fallen = f"the human cannot produce the double support from this state ({why})"
@@ -476,6 +527,9 @@ class Plant:
         s = self._s
         C = self._constraints()
         a, lam, r, g5 = self.flow_accel(s.t_step, s.q, s.w, C)
+        if s.standing:  # held still by the person: the weight on both feet, no joint torque reported
+            lam, g5 = np.zeros(len(C)), 0.0
+            r = np.array([0.0, 0.5 * self.biped.total_mass * self.biped.gravity])
         x, v = self.biped.full_state(s.q, s.w)
         th = D_MATRIX.T @ x
         thd = D_MATRIX.T @ v
@@ -498,8 +552,17 @@ class Plant:
                "trunk_top": hip + b.l_trunk * up(s.q[4])}
         return PlantSample(s.t, st, {k: float(v) for k, v in theta.items()},
                            {k: float(v) for k, v in theta_dot.items()}, effort,
-                           {st: (float(r[0]), float(r[1])), sw: (0.0, 0.0)}, dict(s.locked),
+                           {st: (float(r[0]), float(r[1])), sw: self._swing_ground(r)}, dict(s.locked),
                            {k: (float(p[0]), float(p[1])) for k, p in pts.items()}, s.fallen)
+
+
+    def _swing_ground(self, r: Array) -> tuple[float, float]:
+        """Ground force on the swing foot: none in the air; while standing, or at a pending
+        touchdown (the foot is on the floor, the impact not yet applied), half the weight."""
+        s = self._s
+        if s.standing or s.touchdown_pending:
+            return 0.0, 0.5 * self.biped.total_mass * self.biped.gravity
+        return 0.0, 0.0
 
 
 def apply_planned_impulses(biped: Biped, x: Array, v_b: Array, plan: DSResult,
