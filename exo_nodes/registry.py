@@ -43,7 +43,9 @@ class NodeEntry:
         return f"{PACKAGE}.{self.module}"
 
 
-NODES: tuple[NodeEntry, ...] = ()
+NODES: tuple[NodeEntry, ...] = (
+    NodeEntry("brake_logic", "brake_logic", "knee-brake state machine: foot contact in, brake commands out"),
+)
 
 
 class UnknownNodeError(LookupError):

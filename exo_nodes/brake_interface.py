@@ -1,0 +1,177 @@
+"""The brake logic's ROS interface: topic names, QoS profiles, and messages <-> ``exo_core.brake`` values.
+
+Shared by the node (:mod:`exo_nodes.brake_logic`), the DDS scenario runner and the tests, so both ends use
+the same names and profiles; ``msgs_doc/brake_logic.md`` documents them (a test checks the live node
+against that file).
+
+Topic names are relative (``exo/left/foot_wrench``): ``/exo/...`` in the root namespace, moved by
+``-r __ns:=/other`` as a whole. ``/diagnostics`` is absolute, as everywhere in ROS.
+
+Time: the core compares times with a 1 ns tolerance (``exo_core.brake.EPS``), but a ROS time as a float
+of seconds since 1970 (~1.8e9 s) only resolves ~0.2 us. Stamps and clock readings are therefore turned into
+seconds relative to an origin taken in integer nanoseconds (:class:`TimeBase`: the node's activation),
+exact to the nanosecond for days of running.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass
+
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import WrenchStamped
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Bool, Header
+
+from exo_core.brake import Brake, BrakeState, Commands, Event, EventKind, Fault, FootSample, Leg, Phase
+
+PHASE_TOPIC = "exo/brake_state"
+DIAGNOSTICS_TOPIC = "/diagnostics"
+HARDWARE_ID = "exo_knee_brakes"
+EVENT, SUMMARY = "event", "summary"  # the two kinds of status, after "<node>: " in DiagnosticStatus.name
+
+# Contact input: best effort matches publishers of either reliability (a reliable subscription would get
+# nothing from a best-effort sensor driver), and a lost sample is better than a late retransmitted one:
+# the core's staleness timeout covers losses. Depth 10: 50 ms of one foot at 200 Hz.
+CONTACT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.BEST_EFFORT,
+                         durability=DurabilityPolicy.VOLATILE)
+# Brake commands and phase: latched, so a late joiner (a brake driver restarting) gets the current command.
+LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# /diagnostics: reliable and deep enough that a burst of events (a fault locks both knees: 2-3 statuses)
+# is never overwritten before it is sent; volatile as diagnostic_updater's.
+DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                             reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+
+def wrench_topic(leg: Leg) -> str:
+    """``exo/<leg>/foot_wrench`` (geometry_msgs/WrenchStamped: load = force.z, stamp = header.stamp)."""
+    return f"exo/{leg.value}/foot_wrench"
+
+
+def contact_topic(leg: Leg) -> str:
+    """``exo/<leg>/contact`` (std_msgs/Bool: foot in contact; stamp = receive time)."""
+    return f"exo/{leg.value}/contact"
+
+
+def brake_topic(leg: Leg) -> str:
+    """``exo/<leg>/knee_brake`` (std_msgs/Bool: true = locked)."""
+    return f"exo/{leg.value}/knee_brake"
+
+
+def stamp_ns(stamp: Time) -> int:
+    """A ``builtin_interfaces/Time`` in integer nanoseconds."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def time_msg(ns: int) -> Time:
+    """Integer nanoseconds as a ``builtin_interfaces/Time``."""
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+@dataclass(frozen=True)
+class TimeBase:
+    """Seconds relative to an origin in integer nanoseconds (see the module docstring)."""
+
+    origin_ns: int
+
+    def seconds(self, ns: int) -> float:
+        """``ns`` (a ROS time in nanoseconds) as seconds since the origin."""
+        return (ns - self.origin_ns) * 1e-9
+
+
+def wrench_sample(leg: Leg, msg: WrenchStamped, base: TimeBase) -> FootSample:
+    """A foot-load sample: load = force.z (N), stamp = header.stamp (relative to ``base``)."""
+    return FootSample(leg, base.seconds(stamp_ns(msg.header.stamp)), load=msg.wrench.force.z)
+
+
+def wrench_msg(load: float, stamp: int, frame_id: str) -> WrenchStamped:
+    """What a foot-load publisher sends: force.z = ``load`` (N) at ``stamp`` (ns)."""
+    msg = WrenchStamped(header=Header(stamp=time_msg(stamp), frame_id=frame_id))
+    msg.wrench.force.z = float(load)
+    return msg
+
+
+def brake_msg(brake: Brake) -> Bool:
+    """true = locked."""
+    return Bool(data=brake is Brake.LOCKED)
+
+
+def brake_of(msg: Bool) -> Brake:
+    """The command a brake message carries."""
+    return Brake.LOCKED if msg.data else Brake.UNLOCKED
+
+
+def _level(event: Event) -> bytes:
+    if event.kind is not EventKind.FAULT:
+        return DiagnosticStatus.OK
+    return DiagnosticStatus.WARN if event.fault is Fault.RESTART else DiagnosticStatus.ERROR
+
+
+def _value(x: Leg | Fault | None) -> str:
+    return "none" if x is None else x.value
+
+
+def _state_values(commands: Commands, counts: Iterable[tuple[Fault, int]]) -> list[KeyValue]:
+    pairs = [("phase", commands.phase.value), ("left", commands.left.value), ("right", commands.right.value)]
+    pairs += [(f"count.{f.value}", str(n)) for f, n in counts]
+    return [KeyValue(key=k, value=v) for k, v in pairs]
+
+
+def event_status(node: str, event: Event, state: BrakeState) -> DiagnosticStatus:
+    """One core event: level OK (ERROR for a fault, WARN for a restart), message = its reason."""
+    values = [KeyValue(key="kind", value=event.kind.value), KeyValue(key="leg", value=_value(event.leg)),
+              KeyValue(key="fault", value=_value(event.fault))]
+    return DiagnosticStatus(level=_level(event), name=f"{node}: {EVENT}", message=event.reason,
+                            hardware_id=HARDWARE_ID,
+                            values=values + _state_values(state.commands, state.counts.items()))
+
+
+def events_array(node: str, stamp: Time, events: Iterable[Event], state: BrakeState) -> DiagnosticArray:
+    """The events of one step, one status each, with the state after the step."""
+    return DiagnosticArray(header=Header(stamp=stamp), status=[event_status(node, e, state) for e in events])
+
+
+def summary_array(node: str, stamp: Time, lifecycle: str, state: BrakeState | None,
+                  commands: Commands) -> DiagnosticArray:
+    """The periodic summary: lifecycle state, phase and commands, active faults, fault counters.
+
+    Level OK when active outside the fail-safe; WARN when locked by the lifecycle (not active) or by a
+    restart only; ERROR when any other fault keeps the knees locked.
+    """
+    if state is None:
+        level, text = DiagnosticStatus.WARN, f"{lifecycle}: both knees locked (logic not active)"
+        values = _state_values(commands, ())
+    else:
+        faults = sorted(f.value for f in state.active)
+        level = (DiagnosticStatus.OK if not faults else DiagnosticStatus.ERROR
+                 if faults != [Fault.RESTART.value] else DiagnosticStatus.WARN)
+        text = (f"{commands.phase.value}: left {commands.left.value}, right {commands.right.value}"
+                + (f" (fail-safe: {state.reason})" if faults else ""))
+        values = _state_values(commands, state.counts.items()) + [
+            KeyValue(key="active_faults", value=", ".join(faults)),
+            KeyValue(key="rejected_samples", value=str(state.rejected))]
+    status = DiagnosticStatus(level=level, name=f"{node}: {SUMMARY}", message=text, hardware_id=HARDWARE_ID,
+                              values=[KeyValue(key="lifecycle", value=lifecycle), *values])
+    return DiagnosticArray(header=Header(stamp=stamp), status=[status])
+
+
+def status_values(status: DiagnosticStatus) -> dict[str, str]:
+    """The key/value pairs of a status as a dict."""
+    return {kv.key: kv.value for kv in status.values}
+
+
+def event_of(status: DiagnosticStatus, node: str, time: float) -> Event | None:
+    """The core event an :func:`event_status` of ``node`` carries (at ``time``), else None."""
+    if status.name != f"{node}: {EVENT}":
+        return None
+    v = status_values(status)
+    leg = None if v["leg"] == "none" else Leg(v["leg"])
+    fault = None if v["fault"] == "none" else Fault(v["fault"])
+    return Event(time, EventKind(v["kind"]), leg, fault, status.message)
+
+
+def commands_of(left: Bool, right: Bool, phase: str) -> Commands:
+    """Commands from the three latched topics."""
+    return Commands(brake_of(left), brake_of(right), Phase(phase))
