@@ -209,13 +209,26 @@ def parse_qos_yaml(text: str) -> list[QosProfile]:
 
     Raises :class:`ExoError` when the text is not a list of profiles.
     """
+    return list(_parse_qos_cached(text))
+
+
+@lru_cache(maxsize=256)
+def _parse_qos_cached(text: str) -> tuple[QosProfile, ...]:
     if text == "":
-        return []
+        return ()
     try:
-        items = yaml.safe_load(text)
+        items = _yaml_load(text)
     except yaml.YAMLError as exc:
         raise ExoError(f"offered_qos_profiles is not YAML: {exc}") from None
-    return _qos_from_items(items)
+    return tuple(_qos_from_items(items))
+
+
+_Loader: Any = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
+def _yaml_load(text: str) -> Any:
+    """``yaml.safe_load`` with libyaml when available."""
+    return yaml.load(text, Loader=_Loader)  # noqa: S506 - a safe loader
 
 
 def _qos_from_items(items: Any) -> list[QosProfile]:
@@ -264,6 +277,12 @@ def _qos_from_items(items: Any) -> list[QosProfile]:
 _PLAIN = re.compile(r"[A-Za-z0-9_/.][A-Za-z0-9_/.\-+]*")
 
 
+@lru_cache(maxsize=4096)
+def _plain_ok(s: str) -> bool:
+    """True if ``s`` can be written unquoted and reads back as the same string."""
+    return bool(_PLAIN.fullmatch(s)) and _yaml_load(s) == s
+
+
 def _yaml_scalar(v: Any) -> str:
     if v is None:
         return "~"
@@ -272,7 +291,7 @@ def _yaml_scalar(v: Any) -> str:
     if isinstance(v, int):
         return str(v)
     s = str(v)
-    if _PLAIN.fullmatch(s) and yaml.safe_load(s) == s:
+    if _plain_ok(s):
         return s
     out = []
     for ch in s:
@@ -467,8 +486,10 @@ class _TopicState:
 class _McapFile:
     """One MCAP file being written: chunking, indexes, summary. Not thread-safe by itself."""
 
-    def __init__(self, path: Path, *, chunk_size: int, fsync: bool, library: str) -> None:
+    def __init__(self, path: Path, *, chunk_size: int, fsync: bool, library: str,
+                 chunk_crc: bool = True) -> None:
         self.path = path
+        self._chunk_crc = chunk_crc
         self.stats = _FileStats(path.name)
         self._fsync = fsync
         self._chunk_size = chunk_size
@@ -537,7 +558,8 @@ class _McapFile:
             return
         data = self._chunk.end()
         chunk = Chunk(compression="", data=data, message_start_time=self._chunk_start,
-                      message_end_time=self._chunk_end, uncompressed_crc=zlib.crc32(data),
+                      message_end_time=self._chunk_end,
+                      uncompressed_crc=zlib.crc32(data) if self._chunk_crc else 0,
                       uncompressed_size=len(data))
         rb = RecordBuilder()
         chunk.write(rb)
@@ -642,8 +664,9 @@ class BagWriter:
     wall time) bound what a SIGKILL can lose; ``fsync=True`` also survives power loss (one
     ``fsync`` per chunk). ``max_file_size`` (bytes, 0 = never) starts a new file once a file
     has grown past it (checked after each chunk). ``background_flush`` runs a daemon thread
-    that closes chunks older than ``flush_period`` even when no message arrives. Only
-    ``storage_id='mcap'`` is supported. Thread-safe.
+    that closes chunks older than ``flush_period`` even when no message arrives.
+    ``chunk_crc=False`` writes chunk CRCs as 0 (rosbag2's default; CRCs make damage
+    detectable, so they are on by default). Only ``storage_id='mcap'`` is supported. Thread-safe.
     """
 
     def __init__(
@@ -659,6 +682,7 @@ class BagWriter:
         custom_data: Mapping[str, str] | None = None,
         ros_distro: str = ROS_DISTRO,
         library: str | None = None,
+        chunk_crc: bool = True,
     ) -> None:
         if storage_id != "mcap":
             raise BagWriteError(f"storage_id {storage_id!r} is not supported (only 'mcap')")
@@ -687,6 +711,7 @@ class BagWriter:
         self._max_file_size = max_file_size
         self._custom_data = dict(custom_data or {})
         self._ros_distro = ros_distro
+        self._chunk_crc = chunk_crc
         self._lock = threading.RLock()
         self._topics: dict[str, _TopicState] = {}
         self._channel_of: dict[str, int] = {}
@@ -705,7 +730,7 @@ class BagWriter:
     def _open_file(self) -> None:
         idx = len(self._done_files)
         f = _McapFile(self.path / f"{self.path.name}_{idx}.mcap", chunk_size=self._chunk_size,
-                      fsync=self._fsync, library=self._library)
+                      fsync=self._fsync, library=self._library, chunk_crc=self._chunk_crc)
         self._file = f
         for i, t in enumerate(self._topics.values(), start=1):
             self._register(f, i, t)
@@ -1457,7 +1482,7 @@ def _split_index(p: Path) -> tuple[int, str]:
 def _read_metadata_yaml(path: Path) -> dict[str, Any]:
     where = f"{path}"
     try:
-        doc = yaml.safe_load(path.read_text(encoding="utf-8"))
+        doc = _yaml_load(path.read_text(encoding="utf-8"))
     except OSError as exc:
         raise BagError(f"cannot read {where}: {exc.strerror or exc}") from None
     except (yaml.YAMLError, UnicodeDecodeError) as exc:
@@ -1560,12 +1585,10 @@ class Bag:
         else:
             for s in self._scans:
                 for m in s.metadata:
-                    if m.name == "rosbag2":
-                        try:
-                            d = yaml.safe_load(m.metadata.get("serialized_metadata", ""))
-                            distro = str(d.get("ros_distro") or "") if isinstance(d, dict) else distro
-                        except yaml.YAMLError:
-                            pass
+                    found = re.search(r"^ros_distro: *(\S*) *$", m.metadata.get("serialized_metadata", ""),
+                                      re.MULTILINE)
+                    if m.name == "rosbag2" and found:
+                        distro = found.group(1).strip('"')
         warnings = [w for s in self._scans for w in s.warnings]
         for s in self._scans:
             if not s.complete:
