@@ -32,6 +32,7 @@ A killed file has no summary: :func:`open_bag` refuses it unless ``allow_truncat
 
 from __future__ import annotations
 
+import contextlib
 import heapq
 import io
 import os
@@ -357,14 +358,18 @@ def _yaml_dump(node: Any) -> str:
 def _encoders(name: str, text: str) -> dict[str, Any]:
     from mcap_ros2._dynamic import serialize_dynamic
 
-    return serialize_dynamic(name, text)
+    sink = io.StringIO()
+    with contextlib.redirect_stdout(sink), contextlib.redirect_stderr(sink):
+        return serialize_dynamic(name, text)
 
 
 @lru_cache(maxsize=512)
 def _decoders(name: str, text: str) -> dict[str, Any]:
     from mcap_ros2._dynamic import generate_dynamic
 
-    return generate_dynamic(name, text)
+    sink = io.StringIO()  # its vendored parser prints errors before raising them
+    with contextlib.redirect_stdout(sink), contextlib.redirect_stderr(sink):
+        return generate_dynamic(name, text)
 
 
 def serialize(type_name: str, value: Any, *, definition: MessageDefinition | None = None) -> bytes:
@@ -1306,7 +1311,7 @@ def _salvage_chunk(rf: _RecordFile, scan: _FileScan, pos: int) -> None:
     scan.lost_records += 1  # the record that was being written when the file was cut
 
 
-def _scan_file(path: Path, *, tolerant: bool) -> _FileScan:
+def _scan_file(path: Path, *, tolerant: bool, use_summary: bool = True) -> _FileScan:
     rf = _RecordFile(path)
     try:
         scan = _FileScan(path=path, size=rf.size)
@@ -1316,7 +1321,7 @@ def _scan_file(path: Path, *, tolerant: bool) -> _FileScan:
             raise CorruptBagError(f"{path}: not an MCAP file (bad magic at byte 0)")
         pos = _check_header(rf, scan)
         try:
-            indexed = _read_summary(rf, scan)
+            indexed = use_summary and _read_summary(rf, scan)
         except CorruptBagError as exc:
             if not tolerant:
                 raise
@@ -1557,6 +1562,8 @@ class Bag:
                 counts[c.topic] = counts.get(c.topic, 0) + s.counts.get(c.id, 0)
         self._counts = counts
         self.info = self._make_info()
+        self.skipped: list[str] = []
+        """Damaged chunks skipped while iterating with ``allow_truncated`` (one message each)."""
 
     @property
     def files(self) -> tuple[Path, ...]:
@@ -1644,9 +1651,10 @@ class Bag:
                         data = rf.chunk_at(payload)
                         cut = payload.partial is not None
                         inner = list(_inner_records(scan.path, off, data, partial=cut))
-                    except CorruptBagError:
-                        if self.allow_truncated and not scan.complete:
-                            continue  # already reported as damaged by the scan
+                    except CorruptBagError as exc:
+                        if self.allow_truncated:
+                            self.skipped.append(str(exc))  # damaged chunk: keep the intact rest
+                            continue
                         raise
                     for i, r in enumerate(inner):
                         if isinstance(r, Message) and wanted(r):
@@ -1773,8 +1781,10 @@ class RecoverReport:
 
 
 def _rewrite(scan: _FileScan, out: Path, library: str,
-             custom: Mapping[str, str] | None) -> tuple[int, _FileStats]:
-    """Write the intact messages of ``scan`` into a new complete MCAP file ``out``."""
+             custom: Mapping[str, str] | None) -> tuple[int, int]:
+    """Write the intact messages of ``scan`` into a new complete MCAP file ``out``.
+
+    Returns (messages written, damaged chunks skipped)."""
     bag = Bag(scan.path, [scan], None, allow_truncated=True)
     f = _McapFile(out, chunk_size=64 * 1024, fsync=True, library=library)
     try:
@@ -1811,7 +1821,7 @@ def _rewrite(scan: _FileScan, out: Path, library: str,
         f.abandon()
         out.unlink(missing_ok=True)
         raise
-    return n, f.stats
+    return n, len(bag.skipped)
 
 
 def recover(path: str | os.PathLike[str], *, keep_original: bool = True) -> RecoverReport:
@@ -1855,20 +1865,29 @@ def recover(path: str | os.PathLike[str], *, keep_original: bool = True) -> Reco
         scan = _scan_file(f, tolerant=True)
         _validate_channels(scan)
         if scan.complete and not scan.damaged_chunks:
-            reports.append(FileRecoverReport(f, True, scan.message_count, 0, 0, 0, 0, None))
-            scans.append(scan)
-            continue
+            try:  # every chunk must also read back intact
+                for _ in Bag(f, [scan], None, allow_truncated=False).records():
+                    pass
+                reports.append(FileRecoverReport(f, True, scan.message_count, 0, 0, 0, 0, None))
+                scans.append(scan)
+                continue
+            except CorruptBagError:
+                pass
         tmp = f.with_name(f.name + ".recover.tmp")
         tmp.unlink(missing_ok=True)
-        kept, _ = _rewrite(scan, tmp, f"exo_core.bag recover ({scan.header.library if scan.header else ''})",
-                           None)
+        if scan.complete:  # a damaged chunk or index: trust the data section, not the summary
+            scan = _scan_file(f, tolerant=True, use_summary=False)
+            _validate_channels(scan)
+        library = f"exo_core.bag recover ({scan.header.library if scan.header else ''})"
+        kept, skipped = _rewrite(scan, tmp, library, None)
         backup = None
         if keep_original:
             backup = f.with_name(f.name + ".orig")
             os.replace(f, backup)
         os.replace(tmp, f)
+        tail = scan.size - scan.intact_end if not scan.complete else 0
         reports.append(FileRecoverReport(f, False, kept, scan.salvaged, scan.lost_records,
-                                         scan.damaged_chunks, scan.size - scan.intact_end, backup))
+                                         scan.damaged_chunks + skipped, tail, backup))
         scans.append(_scan_file(f, tolerant=False))
 
     written = False

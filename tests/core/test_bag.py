@@ -30,8 +30,8 @@ from rosbags.rosbag2 import Reader as RosbagsReader
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from exo_core.bag import (
-    BagWriter,
     BagWriteError,
+    BagWriter,
     CorruptBagError,
     QosProfile,
     QosTime,
@@ -152,7 +152,9 @@ def _rosbags_store(types: dict[str, str]) -> Any:
 
 
 @pytest.fixture(scope="module")
-def all_types_bag(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[tuple[str, str, int, dict[str, Any]]]]:
+def all_types_bag(
+    tmp_path_factory: pytest.TempPathFactory,
+) -> tuple[Path, list[tuple[str, str, int, dict[str, Any]]]]:
     """One bag with every sample type on its own topic, 3 messages each, interleaved."""
     path = tmp_path_factory.mktemp("bags") / "all_types"
     written = []
@@ -232,7 +234,8 @@ def test_missing_package_names_package_and_wheel() -> None:
     with pytest.raises(MissingMessagePackageError) as e:
         message_definition("exo_nonexistent_msgs/msg/Foo")
     assert e.value.package == "exo_nonexistent_msgs" and e.value.wheel == "ros-jazzy-exo-nonexistent-msgs"
-    assert "exo_nonexistent_msgs" in str(e.value) and "pip install ros-jazzy-exo-nonexistent-msgs" in str(e.value)
+    assert "exo_nonexistent_msgs" in str(e.value)
+    assert "pip install ros-jazzy-exo-nonexistent-msgs" in str(e.value)
     assert isinstance(e.value, ExoError)
     with pytest.raises(MessageDefinitionError, match="no msg/NoSuchType.msg"):
         message_definition("std_msgs/msg/NoSuchType")
@@ -245,8 +248,9 @@ def test_missing_package_names_package_and_wheel() -> None:
 
 def test_qos_strings_follow_rosbag2() -> None:
     text = qos_yaml(QosProfile(history="keep_last", depth=10, deadline=QosTime(0, 0)))
-    assert text.startswith("- history: keep_last\n  depth: 10\n  reliability: reliable\n  durability: volatile\n"
-                           "  deadline:\n    sec: 0\n    nsec: 0\n  lifespan:\n    sec: 9223372036\n")
+    assert text.startswith("- history: keep_last\n  depth: 10\n  reliability: reliable\n"
+                           "  durability: volatile\n  deadline:\n    sec: 0\n    nsec: 0\n"
+                           "  lifespan:\n    sec: 9223372036\n")
     assert text.endswith("  avoid_ros_namespace_conventions: false") and "\n\n" not in text
     assert parse_qos_yaml(text) == [QosProfile(history="keep_last", depth=10, deadline=QosTime(0, 0))]
     # The v7 integer form in the real fixture: history 3 = unknown, reliability 1 = reliable,
@@ -288,7 +292,7 @@ def test_round_trip_own_reader(all_types_bag: tuple[Path, list[Any]]) -> None:
         assert {t.name: t.message_count for t in info.topics} == {t: 3 for t, _, _, _ in written}
         assert all(t.type_hash == message_definition(t.type).type_hash for t in info.topics)
         text = info.format()
-        assert "Messages:          %d" % len(written) in text and "Storage id:        mcap" in text
+        assert f"Messages:          {len(written)}" in text and "Storage id:        mcap" in text
 
 
 def test_round_trip_mcap_reference_reader(all_types_bag: tuple[Path, list[Any]]) -> None:
@@ -325,7 +329,8 @@ def test_round_trip_rosbags_reader(all_types_bag: tuple[Path, list[Any]]) -> Non
     for source in (path, path / "all_types_0.mcap"):
         with RosbagsReader(source) as r:
             assert r.message_count == len(written)
-            got = [(c.topic, c.msgtype, t, store.deserialize_cdr(raw, c.msgtype)) for c, t, raw in r.messages()]
+            got = [(c.topic, c.msgtype, t, store.deserialize_cdr(raw, c.msgtype))
+                   for c, t, raw in r.messages()]
             assert {c.topic: c.msgcount for c in r.connections} == {t: 3 for t, _, _, _ in written}
             for c in r.connections:
                 # The hash comes from metadata.yaml (rosbags reads no channel hash from a bare .mcap).
@@ -358,7 +363,8 @@ def test_metadata_yaml_is_what_rosbag2_and_rosbags_expect(all_types_bag: tuple[P
     for entry in info["topics_with_message_count"]:
         tm = entry["topic_metadata"]
         ch = channels[tm["name"]]
-        assert list(tm) == ["name", "type", "serialization_format", "offered_qos_profiles", "type_description_hash"]
+        assert list(tm) == ["name", "type", "serialization_format", "offered_qos_profiles",
+                            "type_description_hash"]
         assert tm["serialization_format"] == "cdr" and entry["message_count"] == 3
         # v9: a YAML list here, the same profiles as the channel's YAML string.
         assert isinstance(tm["offered_qos_profiles"], list)
@@ -414,7 +420,8 @@ def test_split_bag_reads_in_time_order(tmp_path: Path) -> None:
         files = w.files
     assert len(files) > 3
     info = yaml.safe_load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-    assert info["relative_file_paths"] == [f.name for f in files] == [f"split_{i}.mcap" for i in range(len(files))]
+    names = [f"split_{i}.mcap" for i in range(len(files))]
+    assert info["relative_file_paths"] == [f.name for f in files] == names
     assert sum(f["message_count"] for f in info["files"]) == 300
     bag = open_bag(path)
     got = [m.log_time_ns for m in bag]
@@ -433,7 +440,8 @@ def test_writer_api_and_errors(tmp_path: Path) -> None:
     w = BagWriter(path, background_flush=False)
     cid = w.add_topic("/x", "std_msgs/msg/Float64")
     assert w.add_topic("/x", "std_msgs/msg/Float64") == cid
-    assert w.add_topic("/y", "std_msgs/msg/Float64", qos_yaml(QosProfile(durability="transient_local"))) == cid + 1
+    latched = qos_yaml(QosProfile(durability="transient_local"))
+    assert w.add_topic("/y", "std_msgs/msg/Float64", latched) == cid + 1
     with pytest.raises(BagWriteError, match="declared with type"):
         w.add_topic("/x", "std_msgs/msg/String")
     with pytest.raises(BagWriteError, match="not declared"):
@@ -568,7 +576,8 @@ def _small_bag(tmp_path: Path, name: str = "small", **kw: Any) -> Path:
         w.add_topic("/js", "sensor_msgs/msg/JointState")
         w.add_topic("/s", "std_msgs/msg/String")
         for i in range(8):
-            w.write("/js", serialize("sensor_msgs/msg/JointState", SAMPLES["sensor_msgs/msg/JointState"]), T0 + i)
+            js = SAMPLES["sensor_msgs/msg/JointState"]
+            w.write("/js", serialize("sensor_msgs/msg/JointState", js), T0 + i)
             if i % 3 == 0:
                 w.write("/s", serialize("std_msgs/msg/String", {"data": f"m{i}"}), T0 + i)
     return path
@@ -619,10 +628,12 @@ def test_foreign_and_corrupt_input_is_a_clean_error(tmp_path: Path) -> None:
         with pytest.raises(ExoError, match=match) as e:
             list(open_bag(path))
         assert path.name in str(e.value), (path, str(e.value))
+        if match not in ("truncated", "not a bag", "does not exist"):
+            assert isinstance(e.value, CorruptBagError), (path, e.value)
 
 
 def _check_case(path: Path, deadline_s: float) -> str:
-    """Open/iterate/decode strictly and tolerantly; returns the outcome. Fails on a non-Exo error or a hang."""
+    """Open, iterate, decode (strict, then tolerant); the outcome. Fails on a non-Exo error or a hang."""
 
     def alarm(*_: Any) -> None:
         raise TimeoutError(f"{path}: took longer than {deadline_s} s")
@@ -735,3 +746,31 @@ def test_recover_bare_mcap_and_complete_bag(tmp_path: Path) -> None:
     with pytest.raises(ExoError, match="not an MCAP"):
         (tmp_path / "x.mcap").write_text("nope")
         recover(tmp_path / "x.mcap")
+
+
+def test_killed_split_bag(tmp_path: Path) -> None:
+    """Killed while writing the third file of a split bag: no metadata.yaml, last file cut."""
+    path = tmp_path / "ks"
+    with BagWriter(path, chunk_size=256, max_file_size=4096) as w:
+        w.add_topic("/a", "std_msgs/msg/Float64")
+        for i in range(400):
+            w.write("/a", serialize("std_msgs/msg/Float64", {"data": float(i)}), T0 + i)
+        files = w.files
+    assert len(files) >= 3
+    (path / "metadata.yaml").unlink()
+    last = files[-1]
+    with open(last, "rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None
+    ci = summary.chunk_indexes[-1]  # cut in the middle of the last chunk
+    last.write_bytes(last.read_bytes()[: ci.chunk_start_offset + ci.chunk_length // 2])
+    with pytest.raises(TruncatedBagError, match=last.name):
+        open_bag(path)
+    tolerant = [m.log_time_ns for m in open_bag(path, allow_truncated=True)]
+    assert tolerant == sorted(tolerant) and 0 < len(tolerant) < 400 and tolerant[0] == T0
+    report = recover(path)
+    assert [f.was_complete for f in report.files] == [True] * (len(files) - 1) + [False]
+    assert report.messages_kept == len(tolerant)
+    assert [m.log_time_ns for m in open_bag(path)] == tolerant
+    with RosbagsReader(path) as r:
+        assert [t for _, t, _ in r.messages()] == tolerant
