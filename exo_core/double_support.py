@@ -72,6 +72,9 @@ class DSBrakes:
     knee1_minus: bool
     knee2_impact: bool
     knee2_plus: bool
+    #: knee 1 also held through the passive impact (a brake logic frees it only once its foot is
+    #: seen unloaded; the plant then applies T^+ after the release)
+    knee1_impact: bool = False
 
     @classmethod
     def of(cls, case: Case) -> DSBrakes:
@@ -116,6 +119,8 @@ class Layout:
         names += [f"v_plus[{i}]" for i in range(7)]
         if brakes.knee2_impact:
             names += ["I4_impact"]
+        if brakes.knee1_impact:
+            names += ["I1_impact"]
         names += ["Ir2x", "Ir2y"]
         names += ["I1p", "I2p", "I3p", "I4p", "I6p", "Ir2x_p", "Ir2y_p"]
         self.names = names
@@ -127,6 +132,7 @@ class Layout:
         s = self.index["v_plus[0]"]
         self.vp = slice(s, s + 7)
         self.I4 = self.index.get("I4_impact")
+        self.I1 = self.index.get("I1_impact")
         self.Ir2 = [self.index["Ir2x"], self.index["Ir2y"]]
         self.Ip = [self.index[n] for n in ("I1p", "I2p", "I3p", "I4p", "I6p")]
         self.Irp = [self.index["Ir2x_p"], self.index["Ir2y_p"]]
@@ -222,12 +228,19 @@ class DoubleSupportProblem:
         if brakes.knee2_impact:
             assert L.I4 is not None
             E[:, L.I4] = -D[:, 3]
+        if brakes.knee1_impact:
+            assert L.I1 is not None
+            E[:, L.I1] = -D[:, 0]
         E[:, L.Ir2] = -J2.T
         add(E, np.zeros(7), "25")
         if brakes.knee2_impact:  # (26)
             e = np.zeros(n)
             e[L.vp] = D[:, 3]
             add(e, np.zeros(1), "26")
+        if brakes.knee1_impact:  # (26) for knee 1, still braked
+            e = np.zeros(n)
+            e[L.vp] = D[:, 0]
+            add(e, np.zeros(1), "26'")
         E = np.zeros((2, n))  # (27)
         E[:, L.vp] = J2
         add(E, np.zeros(2), "27")
@@ -303,7 +316,7 @@ class DoubleSupportProblem:
         if b != DSBrakes.of(Case.EXO) or self.options.knee_constraints_exo:
             for name, F, j, locked in (("theta1^- >= 0", th_minus, 0, b.knee1_minus),
                                        ("theta4^- >= 0", th_minus, 3, False),
-                                       ("theta1^+ >= 0", th_plus, 0, False),
+                                       ("theta1^+ >= 0", th_plus, 0, b.knee1_impact),
                                        ("theta4^+ >= 0", th_plus, 3, b.knee2_impact)):
                 if not locked:  # a locked knee's rate is identically zero
                     le(-F[j], 0.0, name)

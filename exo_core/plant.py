@@ -37,7 +37,7 @@ thigh, swing shin, trunk), absolute angles from the upward vertical; the stance 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from enum import Enum
 
 import numpy as np
@@ -84,6 +84,8 @@ class PlantEventKind(Enum):
     KNEE_LOCKED = "knee_locked"
     KNEE_UNLOCKED = "knee_unlocked"
     BRAKE_IMPULSE = "brake_impulse"  # a locked knee was moving and the brake stopped it
+    PUSH_OFF = "push_off"  # the delayed T^+ sub-phase after the trailing knee's release
+    START = "start"  # end of the standing phase: weight on the first stance foot
     FALL = "fall"
 
 
@@ -104,6 +106,8 @@ class PlantConfig:
     stand_time: float = param(1.0, "standing still in double support before the first step (a brake "
                               "logic must see a consistent contact pattern before it frees a knee)", "s",
                               0.0, 600.0)
+    max_release_wait: float = param(0.25, "after an impact, the longest wait for the trailing knee's release "
+                                    "before it is a fall", "s", 0.0, 5.0)
     friction: float | None = param(None, "mu of the floor for the re-solved double support (None: no cone)",
                                    "", 0.0, 10.0)
 
@@ -192,6 +196,10 @@ class _State:
     drift: float = 0.0
     touchdown_pending: bool = False
     standing: bool = False
+    awaiting_release: bool = False  # after an impact with the trailing knee still braked
+    wait_since: float = 0.0
+    W_wait: float = 0.0  # ankle work while waiting, J (the human's; added to the step's W_ds)
+    locked_at_touchdown: dict[Leg, bool] = field(default_factory=dict)
 
 
 class Plant:
@@ -390,13 +398,22 @@ class Plant:
         if s.standing:
             s.t = min(t_end, self.config.stand_time)
             self._engage_due_brakes(events)
-            if s.t >= self.config.stand_time - 1e-12:
-                s.touchdown_pending = True
-                events.append(PlantEvent(s.t, PlantEventKind.TOUCHDOWN, Leg.LEFT,
-                                         "push-off from standing into the first step"))
-            return events
+            if s.t < self.config.stand_time - 1e-12:
+                return events
+            # weight onto the front (left) foot; the rear foot's knee must be freed before the push-off
+            s.standing = False
+            s.stance, s.ankle_x = Leg.LEFT, 0.0
+            s.q = self.solver.boundary(self.plan.spec)[0]
+            s.awaiting_release, s.wait_since, s.step_start_time = True, s.t, s.t
+            events.append(PlantEvent(s.t, PlantEventKind.START, Leg.LEFT,
+                                     "weight on the left foot: the first step starts when the right knee "
+                                     "is free"))
         while s.fallen is None and s.t < t_end - 1e-12:
             self._engage_due_brakes(events)
+            if s.awaiting_release and not s.locked[other(s.stance)]:
+                events.extend(self._push_off())
+                if s.fallen is not None:
+                    break
             self._hold_locked(events)
             h = min(self.h, t_end - s.t)
             nxt = [when for when in s.pending.values() if when > s.t]
@@ -404,12 +421,24 @@ class Plant:
                 h = min(h, min(nxt) - s.t)
             C = self._constraints()
             q, w, dW = self._rk4(s.q, s.w, s.t_step, h, C)
+            if s.awaiting_release:  # both knees braked on the new stance foot, COP at the heel
+                s.q, s.w, s.t, s.W_wait = q, w, s.t + h, s.W_wait + dW
+                _, _, r, _ = self.flow_accel(0.0, s.q, s.w, C)
+                why = self._fall_reason(s.q, r)
+                if why is None and s.t - s.wait_since > self.config.max_release_wait:
+                    why = (f"the {other(s.stance).value} knee was not released within "
+                           f"{self.config.max_release_wait:g} s of the impact")
+                if why is not None:
+                    s.fallen = why
+                    events.append(PlantEvent(s.t, PlantEventKind.FALL, s.stance, why))
+                continue
             swing_long_enough = s.t_step + h >= self.config.min_swing_fraction * self.plan.spec.step_duration
             if swing_long_enough and self._touching(q):
                 h = self._locate(h, C)
                 q, w, dW = self._rk4(s.q, s.w, s.t_step, h, C)
                 s.q, s.w, s.t, s.t_step, s.W_ss = q, w, s.t + h, s.t_step + h, s.W_ss + dW
                 s.touchdown_pending = True
+                s.locked_at_touchdown = dict(s.locked)
                 g, d = self.touchdown_witness(s.q)
                 swing = other(s.stance)
                 events.append(PlantEvent(s.t, PlantEventKind.TOUCHDOWN, swing,
@@ -438,6 +467,11 @@ class Plant:
 
     # -- reset map ----------------------------------------------------------------------------
     @property
+    def awaiting_release(self) -> bool:
+        """True between an impact and the push-off that waits for the trailing knee's release."""
+        return self._s.awaiting_release
+
+    @property
     def touchdown_pending(self) -> bool:
         """True between a TOUCHDOWN and its impact (a node publishes the contact and waits for the
         brake logic's answer here: the impact uses the brakes in force when it is applied)."""
@@ -455,14 +489,20 @@ class Plant:
         x, v_b = b.full_state(s.q, s.w)
         g, d = self.touchdown_witness(s.q)
         swing = other(s.stance)
-        brakes = DSBrakes(s.locked[s.stance], s.locked[swing], s.locked[swing]) if self.exo \
-            else DSBrakes(False, False, False)
+        mode = self.config.impulses
+        # A contact-based brake logic frees the trailing knee only after its foot is seen unloaded,
+        # i.e. after the impact: the human then waits for the release before its T^+ push-off.
+        # Brake states: those at the guard hold through T^-; those when the impact is applied (after
+        # the brake logic had the touchdown) through the impact and T^+.
+        wait = self.exo and s.locked[s.stance] and not s.standing and mode is not ImpulseMode.OPEN_LOOP
+        knee1_minus = s.locked_at_touchdown.get(s.stance, s.locked[s.stance])
+        brakes = DSBrakes(knee1_minus, s.locked[swing], s.locked[swing], knee1_impact=wait) \
+            if self.exo else DSBrakes(False, False, False)
         plan = self.plan
         # post-impact joint rates: the plan's, or re-planned from here (ADAPTIVE); consistent with the
         # new stance foot at the actual configuration
         q_next = swap_legs(s.q)
         w_next = swap_legs(plan.v_a[:5])
-        mode = self.config.impulses
         replan_note = ""
         if mode is ImpulseMode.ADAPTIVE:
             nxt = self._next_plan
@@ -483,8 +523,12 @@ class Plant:
         elif mode is not ImpulseMode.OPEN_LOOP:
             ds = solve_double_support(b, x, v_b, v_a, DSOptions(friction=self.config.friction, brakes=brakes))
             ok = ds.status is not DSStatus.INFEASIBLE
-            v_after = ds.v_after if ok else v_b
-            W_ds, status = (ds.W_ds if ok else float("nan")), ds.status
+            v_after = (ds.v_plus if wait else ds.v_after) if ok else v_b
+            W_ds = (float(ds.energy_minus.sum()) if wait else ds.W_ds) if ok else float("nan")
+            status = ds.status
+            if wait and ok:
+                replan_note += (f"; T^+ waits for the release of the {s.stance.value} knee "
+                                f"(T^- {W_ds:.2f} J so far)")
         else:
             assert plan.ds is not None
             v_after, W_ds, status, ok = apply_planned_impulses(b, x, v_b, plan.ds, brakes)
@@ -515,9 +559,87 @@ class Plant:
         s.W_ss = 0.0
         s.brake_loss = 0.0  # a brake still holding a knee the impulses moved acts at the next advance()
         s.step_start_time = s.t
+        s.awaiting_release = wait
+        s.wait_since = s.t
         if self._next_plan is not self.plan:
             self._adopt_plan()
         q0, _, _ = self.solver.boundary(self.plan.spec)
+        s.drift = float(max(np.abs(s.q - q0).max(), np.abs(s.w - self._planned_w0()).max()))
+        return events
+
+    def _push_off(self) -> list[PlantEvent]:
+        """The delayed T^+ sub-phase, once the trailing knee is free: from the actual state to the
+        next step re-planned from here (or the plan's rates), by the human's hip and swing-knee
+        impulses and the stance ankle with its centre of pressure anywhere on the foot.
+
+        A square linear system (7 equations: eq. 28 in the stance frame; unknowns I2, I3, I4, the
+        brake impulse on the stance knee, the ankle impulse I5, the ground impulse (2)); the centre
+        of pressure l = (I5 - l_y I_rx) / I_ry must lie in [-l_f, L_f] with I_ry >= 0.
+        """
+        s = self._s
+        b = self.biped
+        s.awaiting_release = False
+        spec = self.plan.spec
+        w_next = self._planned_w0()
+        note = ""
+        if self.config.impulses is ImpulseMode.ADAPTIVE:
+            replan = self.solver.replan_from(spec, s.q, self._last_bvp or self.plan.bvp)
+            if replan.success:
+                w_next = self.solver.dyn.S @ replan.w0
+                self._last_bvp = replan
+            else:
+                note = f"; {replan.message}, the planned rates are used"
+        x, v = b.full_state(s.q, s.w)
+        _, v_target = b.full_state(s.q, w_next)
+        foot = b.model.foot
+        A = b.mass_matrix(x)
+        J1 = b.contact_jacobian(x, 1)
+        D = D_MATRIX
+        K = np.column_stack([D[:, 1], D[:, 2], D[:, 3], D[:, 0], D[:, 4], J1.T])
+        z = np.linalg.solve(K, A @ (v_target - v))
+        v_a = v_target
+        cop = (z[4] - foot.ankle_height * z[5]) / z[6] if z[6] > FEASIBILITY_TOL else float("nan")
+        if not (-foot.heel <= cop <= foot.cop_end) and self.steps:
+            # the exact rates need the centre of pressure off the foot: the human gets as close to
+            # them as it can (kinetic-energy metric) with the centre of pressure at the nearer edge
+            cop = float(np.clip(cop if np.isfinite(cop) else foot.cop_end, -foot.heel, foot.cop_end))
+            v_a, z = _closest_push_off(A, J1, v, v_target, cop, foot.ankle_height)
+            note += f"; centre of pressure held at {cop:+.3f} m, the rates reached approximately"
+        imp_h = np.asarray(z[:3], float)
+        i5, iry = float(z[4]), float(z[6])
+        th_b, th_a = D.T @ v, D.T @ v_a
+        W_plus = float(np.sum(joint_energy(imp_h, th_b[1:4], th_a[1:4]))
+                       + np.sum(joint_energy(np.array([i5]), th_b[4:5], th_a[4:5])))
+        trailing = other(s.stance)
+        if self.steps:
+            rec = self.steps[-1]
+            W_ds = rec.W_ds + s.W_wait + W_plus
+            self.steps[-1] = replace(rec, W_ds=W_ds)
+        else:  # the start from standing
+            W_ds = s.W_wait + W_plus
+            rec = StepRecord(-1, trailing, 0.0, s.wait_since, 0.0, W_ds, DSStatus.OPTIMAL, 0.0, 0.0,
+                             self.plan.spec.step_length)
+            self.start = rec
+        events = [PlantEvent(s.t, PlantEventKind.PUSH_OFF, trailing,
+                             f"{trailing.value} knee released {1e3 * (s.t - s.wait_since):.1f} ms after the "
+                             f"impact: T^+ {W_plus:.2f} J, centre of pressure {cop:+.3f} m; step "
+                             f"{rec.index + 1} W_ds {W_ds:.2f} J{note}")]
+        if not self.steps:
+            # the start from rest: no single impulse with the centre of pressure on the foot reaches the
+            # walking rates (gait initiation takes a step of its own); the walker is set going at them
+            events[0] = replace(events[0], message=f"{trailing.value} knee released: the walk starts at "
+                                "the first step's initial rates (gait initiation is not modelled, no energy "
+                                "counted)")
+            self.start = replace(rec, W_ds=0.0)
+        elif not (iry >= -FEASIBILITY_TOL and -foot.heel - 1e-9 <= cop <= foot.cop_end + 1e-9):
+            s.fallen = (f"the push-off after the {trailing.value} knee's release needs the centre of "
+                        f"pressure at {cop:+.3f} m, outside the foot [{-foot.heel:g}, {foot.cop_end:g}] m")
+            events.append(PlantEvent(s.t, PlantEventKind.FALL, s.stance, s.fallen))
+            return events
+        s.w = np.asarray(v_a[:5], float)
+        s.t_step, s.W_ss, s.W_wait = 0.0, 0.0, 0.0
+        s.step_start_time = s.t
+        q0, _, _ = self.solver.boundary(spec)
         s.drift = float(max(np.abs(s.q - q0).max(), np.abs(s.w - self._planned_w0()).max()))
         return events
 
@@ -563,6 +685,36 @@ class Plant:
         if s.standing or s.touchdown_pending:
             return 0.0, 0.5 * self.biped.total_mass * self.biped.gravity
         return 0.0, 0.0
+
+
+def _closest_push_off(A: Array, J1: Array, v: Array, v_target: Array, cop: float, ly: float
+                      ) -> tuple[Array, Array]:
+    """T^+ with the centre of pressure fixed at ``cop``: the velocity after it closest to v_target in
+    the kinetic-energy metric, and the impulses (I2, I3, I4, brake I1, I5, I_rx, I_ry).
+
+    Unknowns u = (xdot^a (7), impulses (6: I2, I3, I4, brake, I_rx, I_ry)); equations
+    A (xdot^a - v) = D_h I_h + D1 brake + (D5 l_y + J1x^T) I_rx + (D5 cop + J1y^T) I_ry, J1 xdot^a = 0,
+    knee 1 (stance) still: D1^T xdot^a = 0; minimise (xdot^a - v_target)^T A (xdot^a - v_target).
+    """
+    D = D_MATRIX
+    G = np.column_stack([D[:, 1], D[:, 2], D[:, 3], D[:, 0], D[:, 4] * ly + J1[0], D[:, 4] * cop + J1[1]])
+    E = np.zeros((10, 13))
+    E[:7, :7] = A
+    E[:7, 7:] = -G
+    E[7:9, :7] = J1
+    E[9, :7] = D[:, 0]
+    f = np.concatenate([A @ v, np.zeros(3)])
+    H = np.zeros((13, 13))
+    H[:7, :7] = A
+    H[7:, 7:] = 1e-9 * np.eye(6)  # regularise the impulses (unique minimiser)
+    c = np.zeros(13)
+    c[:7] = A @ v_target
+    KKT = np.block([[H, E.T], [E, np.zeros((10, 10))]])
+    sol = np.linalg.solve(KKT, np.concatenate([c, f]))
+    u = sol[:13]
+    imp = u[7:]
+    z = np.array([imp[0], imp[1], imp[2], imp[3], cop * imp[5] + ly * imp[4], imp[4], imp[5]])
+    return np.asarray(u[:7], float), z
 
 
 def apply_planned_impulses(biped: Biped, x: Array, v_b: Array, plan: DSResult,

@@ -6,7 +6,7 @@ multiplier that the free-chain equations need; locking a moving knee conserves t
 momentum about the stance ankle and loses exactly the reported kinetic energy; a free stance knee
 under the exoskeleton gait buckles and is reported as a fall. And the finding the closed loop
 shows: a contact-based brake logic that never frees a loaded knee cannot release the trailing
-knee during the instantaneous double support, so its brake absorbs the human's push-off.
+knee during the instantaneous double support, so the human's push-off comes late and costs more.
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from exo_core import brake as bk
+from exo_core.closed_loop import LoopConfig, simulate
 from exo_core.config import validate
 from exo_core.errors import ExoError
 from exo_core.gait import GaitResult, GaitSolver, GaitSpec
@@ -36,15 +37,16 @@ def planned(case: Case) -> tuple[GaitSolver, GaitResult]:
 
 
 def walk_with_paper_brakes(plant: Plant, steps: int) -> list:
-    """Lock the landing knee at touchdown (before the impact), free the trailing one after it."""
+    """The paper's brake timing: at touchdown lock the landing knee and free the trailing one within
+    the instant of the double support (after T^-: brake states at the guard hold through T^-)."""
     events = []
     while len(plant.steps) < steps and plant.fallen is None:
         for e in plant.advance(0.05):
             events.append(e)
             if e.kind is PlantEventKind.TOUCHDOWN:
                 plant.command_brake(e.leg, True)
-                events.extend(plant.advance(0.0))
                 plant.command_brake(other(e.leg), False)
+                events.extend(plant.advance(0.0))
     return events
 
 
@@ -168,27 +170,28 @@ def test_open_loop_impulses_reproduce_the_plan_from_the_planned_state() -> None:
     assert plant.steps[1].drift < 1e-6
 
 
-def test_closed_loop_with_contact_brake_logic_absorbs_the_push_off() -> None:
-    """Finding: the brake logic frees the trailing knee only once its foot is seen unloaded for the
-    debounce, after the instantaneous double support has already given that knee its flexion
-    rate (I1+ of the paper); the brake stops it (a few J lost) and the swing starts straight."""
+def test_closed_loop_biped_alone_retraces_the_plan() -> None:
+    solver, plan = planned(Case.ALONE)
+    r = simulate(solver, plan, config=LoopConfig(steps=4))
+    assert r.success and len(r.steps) == 4
+    assert r.mean("W") == pytest.approx(plan.W, rel=1e-5)
+
+
+def test_closed_loop_release_delay_costs_the_human() -> None:
+    """Finding: the contact brake logic frees the trailing knee only once its foot is seen unloaded
+    for the debounce, after the impact; the human waits with both knees braked and pushes off late.
+    With the default 20 ms debounce the walker falls within two steps; with 2 ms (noise-free
+    simulated contacts at 1 kHz) it walks, but spends more than the paper's ideal timing."""
     solver, plan = planned(Case.EXO)
-    plant = Plant(solver, plan, PlantConfig(stand_time=1.0))
-    cfg = bk.BrakeConfig()
-    st = bk.initial_state(0.0)
-    losses = []
-    dt = 0.002
-    while plant.time < 3.0 and plant.fallen is None:
-        for e in plant.advance(dt):
-            if e.kind is PlantEventKind.BRAKE_IMPULSE:
-                losses.append(float(e.message.split(":")[1].split()[0]))
-        smp = plant.sample()
-        samples = tuple(bk.FootSample(leg, plant.time, load=smp.ground[leg][1]) for leg in bk.Leg)
-        st, cmd, _ = bk.step(st, bk.Inputs(plant.time, samples), cfg)
-        for leg in bk.Leg:
-            plant.command_brake(leg, cmd.brake(leg) is bk.Brake.LOCKED)
-    assert losses and losses[0] > 1.0
-    assert plant.fallen is not None  # the straight-kneed swing does not clear the floor
+    slow = simulate(solver, plan, brake_config=bk.BrakeConfig(), config=LoopConfig(steps=4))
+    assert not slow.success and len(slow.steps) <= 3
+    fast = simulate(solver, plan, brake_config=bk.BrakeConfig(debounce=0.002), config=LoopConfig(steps=4))
+    assert fast.success and len(fast.steps) == 4
+    pushes = [e for e in fast.plant_events if e.kind is PlantEventKind.PUSH_OFF]
+    assert len(pushes) >= 4  # the start and every step
+    assert fast.mean("W") > plan.W * 1.05
+    assert fast.mean("W_ss") == pytest.approx(plan.W_ss, rel=0.05)
+    assert sum(fast.brake_counts.values()) == 1  # only the start-up RESTART fault
 
 
 def test_bad_input() -> None:
