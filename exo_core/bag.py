@@ -32,6 +32,7 @@ A killed file has no summary: :func:`open_bag` refuses it unless ``allow_truncat
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import heapq
 import io
@@ -40,6 +41,7 @@ import re
 import struct
 import threading
 import time
+import weakref
 import zlib
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -726,9 +728,10 @@ class BagWriter:
         self._open_file()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+        _OPEN_WRITERS.add(self)
         if background_flush:
-            self._thread = threading.Thread(target=self._flusher, name=f"BagWriter flush {self.path.name}",
-                                            daemon=True)
+            self._thread = threading.Thread(target=BagWriter._flusher, args=(weakref.ref(self), self._stop),
+                                            name=f"BagWriter flush {self.path.name}", daemon=True)
             self._thread.start()
 
     # -- files
@@ -755,16 +758,29 @@ class BagWriter:
             raise BagWriteError(f"bag {self.path} is closed")
         return self._file
 
-    def _flusher(self) -> None:
-        while not self._stop.wait(self._flush_period / 4):
-            with self._lock:
-                if self._closed or self._file is None:
+    @staticmethod
+    def _flusher(ref: weakref.ref[BagWriter], stop: threading.Event) -> None:
+        """Background thread: close chunks older than ``flush_period`` (holds no strong reference)."""
+        while True:
+            w = ref()
+            if w is None:
+                return
+            period = w._flush_period
+            del w
+            if stop.wait(period / 4):
+                return
+            w = ref()
+            if w is None:
+                return
+            with w._lock:
+                if w._closed or w._file is None:
                     return
-                if self._file.pending and time.monotonic() - self._file.chunk_opened >= self._flush_period:
+                if w._file.pending and time.monotonic() - w._file.chunk_opened >= w._flush_period:
                     try:
-                        self._after_chunk(force=True)
+                        w._after_chunk(force=True)
                     except BagError:
                         return
+            del w
 
     def _after_chunk(self, *, force: bool = False) -> None:
         f = self._check_open()
@@ -887,6 +903,7 @@ class BagWriter:
 
     def _fail(self) -> None:
         self._closed = True
+        _OPEN_WRITERS.discard(self)
         self._stop.set()
         if self._file is not None:
             self._file.abandon()
@@ -907,14 +924,36 @@ class BagWriter:
                 raise BagWriteError(f"cannot write {self.path / 'metadata.yaml'}: {exc}") from None
             finally:
                 self._closed = True
+                _OPEN_WRITERS.discard(self)
         if self._thread is not None and self._thread is not threading.current_thread():
             self._thread.join()
+
+    def __del__(self) -> None:
+        # A writer dropped without close() still gets its summary and metadata.yaml.
+        try:
+            if not getattr(self, "_closed", True):
+                self.close()
+        except Exception:  # noqa: BLE001 - nothing sensible to do in a finalizer
+            pass
 
     def __enter__(self) -> BagWriter:
         return self
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+_OPEN_WRITERS: weakref.WeakSet[BagWriter] = weakref.WeakSet()
+
+
+@atexit.register
+def _close_open_writers() -> None:
+    """Finish bags still open at a normal interpreter exit (not on SIGKILL, by nature)."""
+    for w in list(_OPEN_WRITERS):
+        try:
+            w.close()
+        except BagError:
+            pass
 
 
 def qos_yaml_default() -> str:
