@@ -100,3 +100,24 @@ def test_help(cmd: tuple[str, ...]) -> None:
     proc = run(*cmd, "--help")
     assert proc.returncode == 0
     assert "usage" in proc.stdout
+
+
+def test_simulate_walks_the_biped_alone_like_its_plan() -> None:
+    r = run("simulate", "--no-exo", "--steps", "2", "--json")
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert out["success"] and len(out["steps"]) == 2
+    assert out["W_mean"] == pytest.approx(out["W_planned"], rel=1e-5)
+
+
+def test_simulate_exo_with_default_debounce_reports_the_fall() -> None:
+    r = run("simulate", "--steps", "3")
+    assert r.returncode == 1
+    assert "FELL" in r.stdout and "Traceback" not in r.stderr
+
+
+@pytest.mark.parametrize("args", [["--debounce", "-1"], ["--steps", "0"], ["--contact-rate", "nan"]])
+def test_simulate_bad_input_is_one_line(args: list[str]) -> None:
+    r = run("simulate", *args)
+    assert r.returncode == 2
+    assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr

@@ -1,0 +1,93 @@
+"""``exo simulate``: the closed loop (plant + brake logic) in simulated time, without ROS.
+
+Solves the gait, walks it in the simulated plant under the brake state machine fed by the plant's
+foot loads, and prints each step's energy and the comparison with the plan (and, with the
+exoskeleton, with the biped alone walking the same way).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from typing import Any
+
+from exo_core.brake import BrakeConfig
+from exo_core.closed_loop import LoopConfig, LoopResult, simulate
+from exo_core.errors import ExoError
+from exo_core.gait import GaitSolver, GaitSpec, SolverOptions
+from exo_core.model import Case
+from exo_core.plant import ImpulseMode, PlantConfig
+
+
+def add_simulate_parser(sub: Any) -> None:
+    """Register ``exo simulate`` on the ``exo`` subparsers object."""
+    from exo_cli.main import add_model_args
+
+    p = sub.add_parser("simulate", help="walk the gait in the simulated plant under the brake logic (no ROS)",
+                       description=__doc__)
+    p.add_argument("--step-length", type=float, default=0.5, metavar="L", help="step length, m (default 0.5)")
+    p.add_argument("--step-duration", type=float, default=0.45, metavar="T",
+                   help="single-support duration, s (default 0.45)")
+    p.add_argument("--steps", type=int, default=10, help="steps to walk (default 10)")
+    p.add_argument("--no-exo", action="store_true", help="the biped alone (no brakes)")
+    p.add_argument("--debounce", type=float, default=None, metavar="S",
+                   help="brake-logic contact debounce, s (default: the brake logic's own, 0.02)")
+    p.add_argument("--contact-rate", type=float, default=1000.0, metavar="HZ",
+                   help="foot-load sample rate, Hz (default 1000)")
+    p.add_argument("--brake-delay", type=float, default=0.0, metavar="S",
+                   help="brake engagement delay, s (default 0)")
+    p.add_argument("--impulses", choices=[m.value for m in ImpulseMode], default=ImpulseMode.ADAPTIVE.value,
+                   help="how the human chooses its double-support impulses (default adaptive)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    add_model_args(p)
+    p.set_defaults(func=cmd_simulate)
+
+
+def _num(x: float) -> float | None:
+    return None if math.isnan(x) else x
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    from exo_cli.main import model_from_args
+
+    model = model_from_args(args)
+    case = Case.ALONE if args.no_exo else Case.EXO
+    solver = GaitSolver(model, case, SolverOptions(friction=args.friction))
+    plan = solver.solve(GaitSpec(args.step_length, args.step_duration))
+    if not plan.success:
+        raise ExoError(f"no gait to walk: {plan.message}")
+    brake = BrakeConfig() if args.debounce is None else BrakeConfig(debounce=args.debounce)
+    plant = PlantConfig(brake_delay=args.brake_delay, impulses=ImpulseMode(args.impulses),
+                        friction=args.friction)
+    loop = LoopConfig(contact_rate=args.contact_rate, steps=args.steps,
+                      duration=max(10.0, 2.0 * args.steps * args.step_duration + 5.0))
+    result = simulate(solver, plan, plant, brake, loop)
+    if args.json:
+        print(json.dumps(_as_json(case, plan.W, result)))
+    else:
+        _print(case, plan, result)
+    return 0 if result.success else 1
+
+
+def _as_json(case: Case, planned: float, r: LoopResult) -> dict[str, Any]:
+    return {"case": case.value, "success": r.success, "fallen": r.fallen, "time": r.time,
+            "W_planned": planned,
+            "steps": [{"index": s.index, "stance": s.stance.value, "t_start": s.t_start, "t_end": s.t_end,
+                       "W_ss": s.W_ss, "W_ds": _num(s.W_ds), "W": _num(s.W), "drift": s.drift,
+                       "step_length": s.step_length, "brake_loss": s.brake_loss} for s in r.steps],
+            "W_mean": _num(r.mean("W")),
+            "brake_faults": {f.value: n for f, n in r.brake_counts.items() if n}}
+
+
+def _print(case: Case, plan: Any, r: LoopResult) -> None:
+    print(f"{case.value}: planned W_ss {plan.W_ss:.2f} J, W_ds {plan.W_ds:.2f} J, W {plan.W:.2f} J per step")
+    print(f"{'step':>4} {'stance':6} {'T [s]':>7} {'L [m]':>7} {'W_ss':>8} {'W_ds':>8} {'W':>8} {'drift':>9}")
+    for s in r.steps:
+        print(f"{s.index + 1:4d} {s.stance.value:6} {s.t_end - s.t_start:7.4f} {s.step_length:7.4f} "
+              f"{s.W_ss:8.2f} {s.W_ds:8.2f} {s.W:8.2f} {s.drift:9.2e}")
+    if r.fallen:
+        print(f"FELL at t = {r.time:.3f} s: {r.fallen}")
+    else:
+        print(f"mean W {r.mean('W'):.2f} J per step over {len(r.steps)} steps "
+              f"({(r.mean('W') - plan.W) / plan.W:+.1%} against the plan)")
