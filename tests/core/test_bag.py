@@ -509,8 +509,7 @@ _CHILD = textwrap.dedent("""
             "effort": [3.0, 4.0]})
         w.write("/joint_states", data, now)
         n += 1
-        if n == 1 or n % 20 == 0:
-            print(n, now, flush=True)
+        print(n, now, flush=True)  # after the write: the parent knows how many were handed over
         nxt += period
         time.sleep(max(0.0, nxt - time.monotonic()))
 """)
@@ -534,7 +533,8 @@ def test_sigkill_loses_at_most_one_second_and_recover_repairs(tmp_path: Path) ->
         if child.poll() is None:
             child.kill()
             child.wait()
-    last_reported = max(int(x.split()[0]) for x in lines if x.strip()) if any(x.strip() for x in lines) else 1
+    reported = [int(x.split()[0]) for x in lines if x.strip()]
+    written = max(reported) if reported else 1  # messages handed to write() before the kill (or 1 more)
     mcap_file = path / "killed_0.mcap"
     assert not (path / "metadata.yaml").exists()
 
@@ -549,11 +549,11 @@ def test_sigkill_loses_at_most_one_second_and_recover_repairs(tmp_path: Path) ->
     assert stamps == sorted(stamps) and len(set(stamps)) == len(stamps)
     lost_s = (kill_ns - stamps[-1]) / 1e9
     # ~400 Hz for ~2 s; at most 1 s (400 messages) may be lost.
-    assert len(msgs) >= last_reported - 400 and len(msgs) > 400, (len(msgs), last_reported)
+    assert len(msgs) >= written - 400 and len(msgs) > 400, (len(msgs), written)
     assert lost_s <= 1.0, lost_s
     bag.decode(msgs[-1])
-    print(f"\nkill -9 at ~400 Hz after 2 s: {last_reported}+ written, {len(msgs)} intact, "
-          f"last intact message {lost_s * 1000:.0f} ms before the kill")
+    print(f"\nkill -9 at ~400 Hz after 2 s: {written} written, {len(msgs)} intact "
+          f"({written - len(msgs)} lost), last intact message {lost_s * 1000:.0f} ms before the kill")
 
     report = recover(path)
     assert report.metadata_written and report.changed and report.messages_kept == len(msgs)
