@@ -1,0 +1,72 @@
+"""The walking graph's ROS interface (planner, plant, energy monitor): topic names, types, QoS, joint names.
+
+One module for every node and test, as :mod:`exo_nodes.brake_interface` is for the brake logic (whose
+contact and brake topics the plant uses from there). ``msgs_doc/`` documents these; names are relative
+(``exo/...``), so ``-r __ns:=/other`` moves a whole graph.
+
+Messages (common_interfaces only):
+
+=================================  ==================================  =====================================
+topic                              type                                 meaning
+=================================  ==================================  =====================================
+``exo/reference``                  trajectory_msgs/JointTrajectory      planner: the step's joint references
+                                                                        (positions rad, velocities rad/s of
+                                                                        the six joints of both legs), latched
+``exo/double_support_plan``        trajectory_msgs/JointTrajectory      planner: the planned double support,
+                                                                        see :data:`DS_POINTS`, latched
+``exo/double_support``             trajectory_msgs/JointTrajectory      plant: the double support applied at
+                                                                        each step, same layout
+``exo/joint_states``               sensor_msgs/JointState               plant: joint angles, rates, torques
+                                                                        (brake torques, stance ankle torque)
+``exo/<leg>/foot_wrench``          geometry_msgs/WrenchStamped          plant: ground force on each foot (N),
+                                                                        what the brake logic reads
+``exo/markers``                    visualization_msgs/MarkerArray       plant: stick figure (frame ``world``)
+``exo/energy``                     std_msgs/Float64MultiArray           energy monitor: per step, see
+                                                                        :data:`ENERGY_LABELS`
+``/clock``                         rosgraph_msgs/Clock                  plant: simulated time
+``/diagnostics``                   diagnostic_msgs/DiagnosticArray      every node: events, falls, faults
+=================================  ==================================  =====================================
+"""
+
+from __future__ import annotations
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from exo_core.brake import Leg
+
+REFERENCE_TOPIC = "exo/reference"
+DS_PLAN_TOPIC = "exo/double_support_plan"
+DS_APPLIED_TOPIC = "exo/double_support"
+JOINT_STATES_TOPIC = "exo/joint_states"
+MARKERS_TOPIC = "exo/markers"
+ENERGY_TOPIC = "exo/energy"
+CLOCK_TOPIC = "/clock"
+
+#: Joint names of JointState / JointTrajectory, in this order (angles of eq. 4 per side; an ankle angle
+#: is the shin's absolute angle, the foot being flat).
+JOINT_NAMES = tuple(f"{leg.value}_{joint}" for leg in (Leg.LEFT, Leg.RIGHT)
+                    for joint in ("hip", "knee", "ankle"))
+
+#: Points of a double-support trajectory (time_from_start 0 for all: the double support is
+#: instantaneous): joint *velocities* before T^-, after T^-, after the passive impact, after T^+; the
+#: ``effort`` of each point after the first holds the human's joint impulses of the sub-phase that ends
+#: there (N*m*s; brake impulses are not the human's and are not in it). The energy monitor computes W_ds
+#: from these alone (eqs. 34-38).
+DS_POINTS = ("before", "after_T_minus", "after_impact", "after_T_plus")
+
+#: Labels of the ``exo/energy`` Float64MultiArray (layout.dim[0].label lists them, comma-separated).
+ENERGY_LABELS = ("step", "W_ss", "W_ds", "W", "t_start", "t_end")
+
+# Latched plans: a late subscriber (the plant, the monitor, a recorder) gets the plan in force.
+LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# Streams at the plant's rate: reliable (the recorder and the energy monitor must see every sample),
+# deep enough for 0.1 s at 1 kHz.
+STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.VOLATILE)
+# Per-step results: reliable, a few steps deep.
+EVENT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20, reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
+# /clock as rosbag2's player publishes it.
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
+                       durability=DurabilityPolicy.VOLATILE)
