@@ -975,12 +975,8 @@ class _StrictStream(ReadDataStream):
 
 
 def _parse(cls: Any, body: bytes, *args: Any) -> Any:
-    s = _StrictStream(io.BytesIO(body))
-    rec = cls.read(s, *args)
-    if s.count != len(body) and cls not in (Message,):
-        # Records may carry trailing fields from newer MCAP versions: allowed by the spec.
-        pass
-    return rec
+    # Trailing bytes after the known fields are allowed (the spec lets records grow).
+    return cls.read(_StrictStream(io.BytesIO(body)), *args)
 
 
 _PARSE_ERRORS = (McapError, EOFError, struct.error, ValueError, UnicodeDecodeError, KeyError,
