@@ -122,6 +122,31 @@ class PlantEvent:
     message: str
 
 
+#: theta (joint vector of eq. 4) in the next step's labelling -> in the touchdown labelling (legs swapped)
+SWAP_JOINTS = [3, 2, 1, 0, 5, 4]
+
+
+@dataclass(frozen=True)
+class AppliedDS:
+    """The double support as the plant applied it, in the labelling at touchdown (leg 1 trailing,
+    leg 2 landing; joints of eq. 4: knee1, hip1, hip2, knee2, ankle1, ankle2).
+
+    ``rates`` the joint rates (6,) rad/s before T^-, after T^-, after the impact, before T^+ and after
+    T^+ (before T^+ differs from after the impact when the human waited for the trailing knee's
+    release); ``impulses_minus`` / ``impulses_plus`` the human's joint impulses (6,) N*m*s (brake
+    impulses excluded); times in s; energies in J (W_wait: the stance ankle's work while waiting).
+    """
+
+    t_touchdown: float
+    t_push_off: float
+    rates: tuple[Array, Array, Array, Array, Array]
+    impulses_minus: Array
+    impulses_plus: Array
+    W_minus: float
+    W_wait: float
+    W_plus: float
+
+
 @dataclass(frozen=True)
 class StepRecord:
     """One completed step: single support on ``stance`` from t_start to t_end (s), then the impact.
@@ -143,6 +168,7 @@ class StepRecord:
     drift: float
     step_length: float
     ds: DSResult | None = None
+    applied: AppliedDS | None = None
 
     @property
     def W(self) -> float:
@@ -515,6 +541,9 @@ class Plant:
         _, v_next = b.full_state(q_next, w_next)
         v_a = swap_legs(v_next)
         _ = g
+        D = D_MATRIX
+        nan6 = np.full(6, np.nan)
+        applied: AppliedDS | None = None
         if s.standing:
             # the start: the walker is set going at the first step's initial rates; the push-off
             # from standing (both feet pushing) is not one of the paper's phases and is not modelled
@@ -526,15 +555,30 @@ class Plant:
             v_after = (ds.v_plus if wait else ds.v_after) if ok else v_b
             W_ds = (float(ds.energy_minus.sum()) if wait else ds.W_ds) if ok else float("nan")
             status = ds.status
+            if ok:
+                im = np.array(ds.impulses_minus, float)
+                ip = np.array(ds.impulses_plus, float)
+                if brakes.knee1_minus:
+                    im[0] = 0.0
+                if brakes.knee2_plus:
+                    ip[3] = 0.0
+                th_p = D.T @ ds.v_plus
+                applied = AppliedDS(s.t, float("nan") if wait else s.t,
+                                    (D.T @ v_b, D.T @ ds.v_minus, th_p, nan6 if wait else th_p,
+                                     nan6 if wait else D.T @ ds.v_after),
+                                    im, nan6 if wait else ip, float(ds.energy_minus.sum()), 0.0,
+                                    float("nan") if wait else float(ds.energy_plus.sum()))
             if wait and ok:
                 replan_note += (f"; T^+ waits for the release of the {s.stance.value} knee "
                                 f"(T^- {W_ds:.2f} J so far)")
         else:
             assert plan.ds is not None
-            v_after, W_ds, status, ok = apply_planned_impulses(b, x, v_b, plan.ds, brakes)
-            ds = None
+            v_m, v_p, v_after, im, ip, W_m, W_p, ok = apply_planned_impulses(b, x, v_b, plan.ds, brakes)
+            W_ds, status, ds = W_m + W_p, (DSStatus.OPTIMAL if ok else DSStatus.INFEASIBLE), None
+            applied = AppliedDS(s.t, s.t, (D.T @ v_b, D.T @ v_m, D.T @ v_p, D.T @ v_p, D.T @ v_after), im, ip,
+                                W_m, 0.0, W_p)
         record = StepRecord(len(self.steps), s.stance, s.step_start_time, s.t, s.W_ss, W_ds, status,
-                            s.brake_loss, s.drift, d, ds)
+                            s.brake_loss, s.drift, d, ds, applied)
         if s.standing:
             self.start = record
             s.standing = False
@@ -614,7 +658,15 @@ class Plant:
         if self.steps:
             rec = self.steps[-1]
             W_ds = rec.W_ds + s.W_wait + W_plus
-            self.steps[-1] = replace(rec, W_ds=W_ds)
+            applied = rec.applied
+            if applied is not None:
+                ip = np.zeros(6)
+                ip[1:5] = [imp_h[0], imp_h[1], imp_h[2], i5]
+                r = applied.rates
+                applied = replace(applied, t_push_off=s.t, impulses_plus=ip[SWAP_JOINTS],
+                                  rates=(r[0], r[1], r[2], th_b[SWAP_JOINTS], th_a[SWAP_JOINTS]),
+                                  W_wait=s.W_wait, W_plus=W_plus)
+            self.steps[-1] = replace(rec, W_ds=W_ds, applied=applied)
         else:  # the start from standing
             W_ds = s.W_wait + W_plus
             rec = StepRecord(-1, trailing, 0.0, s.wait_since, 0.0, W_ds, DSStatus.OPTIMAL, 0.0, 0.0,
@@ -718,13 +770,15 @@ def _closest_push_off(A: Array, J1: Array, v: Array, v_target: Array, cop: float
 
 
 def apply_planned_impulses(biped: Biped, x: Array, v_b: Array, plan: DSResult,
-                           brakes: DSBrakes) -> tuple[Array, float, DSStatus, bool]:
+                           brakes: DSBrakes) -> tuple[Array, Array, Array, Array, Array, float, float, bool]:
     """Open loop: the plan's human joint impulses applied at state (x, v_b).
 
     Each sub-phase is a square linear system: the velocity after it, the ground impulse of the
     foot on the ground, the ankle impulse tied to it by the COP position (eqs. 22, 29) and the
     brake impulses of the locked knees, given the human's joint impulses. Returns (xdot^a, the
     human's energy J, status, feasible) where feasible is False when a ground impulse would pull.
+    Returns (xdot^-, xdot^+, xdot^a, human impulses of T^- (6,), of T^+ (6,), W of T^-, W of T^+ (J),
+    feasible).
     """
     b = biped
     foot = b.model.foot
@@ -776,6 +830,7 @@ def apply_planned_impulses(biped: Biped, x: Array, v_b: Array, plan: DSResult,
     v_a, I3, human_p[5] = phase(v_p, human_p, J2, 5, (-foot.heel, foot.ankle_height),
                                 [3] if brakes.knee2_plus else [])
     th_b, th_m, th_p, th_a = (D.T @ v for v in (v_b, v_m, v_p, v_a))
-    W = float(np.sum(joint_energy(human_m, th_b, th_m)) + np.sum(joint_energy(human_p, th_p, th_a)))
+    W_m = float(np.sum(joint_energy(human_m, th_b, th_m)))
+    W_p = float(np.sum(joint_energy(human_p, th_p, th_a)))
     feasible = bool(min(I1[1], I2[1], I3[1]) >= -FEASIBILITY_TOL)
-    return v_a, W, (DSStatus.OPTIMAL if feasible else DSStatus.INFEASIBLE), feasible
+    return v_m, v_p, v_a, human_m, human_p, W_m, W_p, feasible

@@ -47,12 +47,15 @@ CLOCK_TOPIC = "/clock"
 JOINT_NAMES = tuple(f"{leg.value}_{joint}" for leg in (Leg.LEFT, Leg.RIGHT)
                     for joint in ("hip", "knee", "ankle"))
 
-#: Points of a double-support trajectory (time_from_start 0 for all: the double support is
-#: instantaneous): joint *velocities* before T^-, after T^-, after the passive impact, after T^+; the
-#: ``effort`` of each point after the first holds the human's joint impulses of the sub-phase that ends
-#: there (N*m*s; brake impulses are not the human's and are not in it). The energy monitor computes W_ds
-#: from these alone (eqs. 34-38).
-DS_POINTS = ("before", "after_T_minus", "after_impact", "after_T_plus")
+#: Points of a double-support trajectory: joint *velocities* (rad/s) before T^-, after T^-, after the
+#: passive impact, before T^+ (differs from after the impact when the human waited for the trailing
+#: knee's release) and after T^+. ``effort`` of the points "after_T_minus" and "after_T_plus" holds the
+#: human's joint impulses of that sub-phase (N*m*s; brake impulses are not the human's and are not in
+#: it), zeros elsewhere. header.stamp = touchdown; time_from_start = 0 for the first three points and
+#: the wait until the push-off for the last two. Joint names as :data:`JOINT_NAMES`. The energy monitor
+#: computes W_ds from these (eqs. 34-38) plus the stance ankle's work during the wait (joint_states).
+#: Mirrors :class:`exo_core.plant.AppliedDS`.
+DS_POINTS = ("before", "after_T_minus", "after_impact", "before_T_plus", "after_T_plus")
 
 #: Labels of the ``exo/energy`` Float64MultiArray (layout.dim[0].label lists them, comma-separated).
 ENERGY_LABELS = ("step", "W_ss", "W_ds", "W", "t_start", "t_end")
