@@ -12,6 +12,7 @@ import sys
 from typing import Any, NoReturn
 
 from exo_cli.run_command import add_run_parser
+from exo_cli.scenario_command import add_scenario_parser
 from exo_cli.simulate_command import add_simulate_parser
 from exo_cli.study_commands import add_study_parsers
 from exo_core.errors import ExoError
@@ -195,6 +196,7 @@ def build_parser() -> Parser:
     add_study_parsers(sub)
     add_run_parser(sub)
     add_simulate_parser(sub)
+    add_scenario_parser(sub)
     return parser
 
 

@@ -1,0 +1,525 @@
+"""Run brake scenarios (``exo_core.scenario``) against a live ``brake_logic`` node over DDS.
+
+For each scenario :func:`run_dds` starts the node as a separate process (``-p autostart:=true`` and the
+scenario's ``config:`` as ``-p`` parameters), waits until every topic is matched and the node's latched
+outputs are in, then publishes :func:`~exo_core.scenario.expand`'s messages from this process at
+``start + t`` (wrench header stamp = a base + ``sample.stamp``; a boolean contact carries no stamp, the
+node stamps it on receipt) and records what the node outputs, at scenario time of receipt, as
+:class:`~exo_core.scenario.Observation` s: one per received brake, phase or event message, with the
+commands made of the latest of the three latched topics and the events decoded from ``/diagnostics``.
+:func:`~exo_core.scenario.check_expectations` judges them, with the node's latched state at the start
+as the initial state (what the node did before the start is not part of the scenario).
+
+A ``restart`` stops the scenario clock at its time t: the running node gets SIGTERM (it must exit 0
+having published both knees locked: checked, part of the verdict), a new node process starts without
+autostart, is configured through its lifecycle service, matched, and activated (the logic's restart,
+``initial_state``), and the clock runs on from t. So the scenario sees the restart at t exactly, as the
+pure runner does, and the downtime of a real process restart (0.5-3 s: start-up and discovery) is cut
+out of the timeline; what the new process outputs during the cut counts at t. The old process's
+outputs after the SIGTERM are checked separately (both locked) and are not part of the timeline.
+
+Latency (s): for every expectation, ``latency`` is from t to the node's matching output, as
+``check_expectations`` reports it; ``transport`` is from the message that triggered the same output in
+the pure run (:func:`~exo_core.scenario.run_scenario`, same stamps) to its arrival here: DDS both ways
+plus the node's work. :attr:`DdsResult.event_latencies` does the same for every event of the run (the
+DDS and pure event sequences aligned by kind, leg and fault).
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import os
+import shlex
+import signal
+import statistics
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from functools import partial
+from pathlib import Path
+from typing import Any, TypeVar
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import WrenchStamped
+from lifecycle_msgs.msg import Transition
+from lifecycle_msgs.srv import ChangeState
+from rclpy.context import Context
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from std_msgs.msg import Bool, String
+
+from exo_core.brake import EPS, SAFE_COMMANDS, Brake, Commands, Event, FootSample, Leg, Phase
+from exo_core.errors import ExoError
+from exo_core.scenario import (
+    ExpectationResult,
+    Message,
+    Observation,
+    Scenario,
+    ScenarioResult,
+    check_expectations,
+    expand,
+    run_scenario,
+)
+from exo_nodes import brake_interface as bi
+
+T = TypeVar("T")
+NODE_NAME = "brake_logic"
+DEFAULT_NODE_CMD = (sys.executable, "-m", "exo_nodes.brake_logic")
+READY_TIMEOUT = 20.0  # s: process start-up (~1 s) + discovery (0.3-2.7 s measured) with a wide margin
+STOP_TIMEOUT = 5.0  # s: a node must exit this long after SIGINT/SIGTERM
+TAIL = 0.05  # s: how long outputs are still recorded after the scenario's end
+
+
+class RunnerError(ExoError):
+    """The node could not be started, matched or driven (one line, names its log file)."""
+
+
+def wait_for(predicate: Callable[[], T], timeout: float, what: str) -> T:
+    """Poll ``predicate`` until truthy and return it; RunnerError at the deadline."""
+    deadline = time.monotonic() + timeout
+    while not (value := predicate()):
+        if time.monotonic() > deadline:
+            raise RunnerError(f"timed out after {timeout:g} s waiting for {what}")
+        time.sleep(0.005)
+    return value
+
+
+class ScenarioClock:
+    """Scenario time (s) of a system time (ns): None before the start, frozen during a restart.
+
+    The system clock, as the node's ROS clock and the middleware's receive timestamps use it.
+    """
+
+    def __init__(self) -> None:
+        self.origin_ns: int | None = None  # system time of scenario time 0 (the stamps' base)
+        self._frozen: float | None = None
+        self._floor = 0.0  # the latest resume: nothing counts before it
+
+    def at(self, ns: int) -> float | None:
+        """The scenario time of system time ``ns``."""
+        frozen, origin = self._frozen, self.origin_ns
+        if frozen is not None:
+            return frozen
+        return None if origin is None else max(self._floor, (ns - origin) * 1e-9)
+
+    def now(self) -> float | None:
+        return self.at(time.time_ns())
+
+    def run_from(self, t: float) -> None:
+        self.origin_ns = time.time_ns() - round(t * 1e9)
+        self._floor, self._frozen = t, None
+
+    def freeze(self, t: float) -> None:
+        self._frozen = t
+
+    def stop(self) -> None:
+        self._frozen = self.origin_ns = None
+
+    def sleep_until(self, t: float) -> None:
+        while (now := self.now()) is not None and (left := t - now) > 0:
+            time.sleep(left)
+
+
+@dataclass
+class NodeProcess:
+    """A brake node process; stdout and stderr go to ``log``."""
+
+    argv: list[str]
+    popen: subprocess.Popen[bytes]
+    log: Path
+
+    def tail(self) -> str:
+        lines = self.log.read_text(errors="replace").strip().splitlines()
+        return lines[-1] if lines else "(no output)"
+
+    def stop(self, sig: signal.Signals) -> int | None:
+        """Send ``sig``, wait; SIGKILL after STOP_TIMEOUT. The exit status (negative: killed)."""
+        if self.popen.poll() is None:
+            self.popen.send_signal(sig)
+            try:
+                self.popen.wait(STOP_TIMEOUT)
+            except subprocess.TimeoutExpired:
+                self.popen.kill()
+                self.popen.wait()
+        return self.popen.returncode
+
+
+def node_parameters(overrides: dict[str, Any]) -> list[str]:
+    """``-p name:=value`` for each override (numbers as doubles, booleans lower case)."""
+    out = []
+    for name, value in overrides.items():
+        text = str(value).lower() if isinstance(value, bool) else repr(float(value)) if isinstance(
+            value, int | float) else str(value)
+        out += ["-p", f"{name}:={text}"]
+    return out
+
+
+def start_node(node_cmd: Sequence[str], parameters: list[str], log_dir: Path, label: str,
+               namespace: str = "") -> NodeProcess:
+    """Start the node: ``node_cmd --ros-args [-r __ns:=NS] parameters``."""
+    argv = [*node_cmd, "--ros-args", *(["-r", f"__ns:={namespace}"] if namespace else []), *parameters]
+    log = log_dir / f"{label}.log"
+    with open(log, "wb") as f:
+        try:
+            popen = subprocess.Popen(argv, stdout=f, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+        except OSError as exc:
+            raise RunnerError(f"cannot start the node ({shlex.join(argv)}): {exc.strerror or exc}") from None
+    return NodeProcess(argv, popen, log)
+
+
+class BrakeLink:
+    """This process's ROS end: contact publishers to the node, subscriptions to its outputs.
+
+    Its own rclpy context and a spin thread; :meth:`close` shuts it down in the clean order.
+    """
+
+    def __init__(self, namespace: str = "") -> None:
+        self.namespace = namespace.rstrip("/")
+        self.status_name = f"{self.namespace}/{NODE_NAME}".lstrip("/")
+        self.clock = ScenarioClock()
+        self.context = Context()
+        rclpy.init(context=self.context)
+        self.node = Node("exo_scenario_runner", namespace=self.namespace or "/", context=self.context)
+        pub, sub = self.node.create_publisher, self.node.create_subscription
+        self.wrench = {leg: pub(WrenchStamped, bi.wrench_topic(leg), bi.CONTACT_QOS) for leg in Leg}
+        self.contact = {leg: pub(Bool, bi.contact_topic(leg), bi.CONTACT_QOS) for leg in Leg}
+        # callbacks with the message info: times are the middleware's receive timestamps, so this
+        # process's executor delay is not counted as the node's
+        self.outputs = [sub(Bool, bi.brake_topic(leg), partial(self._on_brake, leg), bi.LATCHED_QOS)
+                        for leg in Leg]
+        self.outputs.append(sub(String, bi.PHASE_TOPIC, self._on_phase, bi.LATCHED_QOS))
+        sub(DiagnosticArray, bi.DIAGNOSTICS_TOPIC, self._on_diagnostics, 1000)  # deep: no event is dropped
+        self.change_state = self.node.create_client(ChangeState, f"{self.namespace}/{NODE_NAME}/change_state")
+        self._lock = threading.Lock()
+        self.recording = False
+        self.reset()
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._thread = threading.Thread(target=self._spin, name="brake-link", daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        try:
+            self.executor.spin()
+        except ExternalShutdownException:
+            pass
+
+    def reset(self, timeline: bool = True) -> None:
+        """Forget the latest outputs (a new node process is coming) and, with ``timeline``, the records."""
+        with self._lock:
+            self.latest: dict[str, Any] = {}
+            self.received = {"left": 0, "right": 0, "phase": 0}
+            if timeline:
+                self.records: list[tuple[float, int, str | None, Any, tuple[Event, ...]]] = []
+
+    def _record(self, info: dict[str, Any], key: str | None, value: Any, events: Sequence[Any] = ()) -> None:
+        with self._lock:
+            if key is not None:
+                self.latest[key] = value
+                self.received[key] += 1
+            t = self.clock.at(info["received_timestamp"])
+            if t is None or not self.recording:
+                return
+            decoded = tuple(e for s in events if (e := bi.event_of(s, self.status_name, t)) is not None)
+            if key is not None or decoded:
+                self.records.append((t, len(self.records), key, value, decoded))
+
+    def timeline(self, initial: Commands) -> tuple[Observation, ...]:
+        """The records as observations in order of receipt (the three topics' callbacks may run in another
+        order), each with the commands made of the latest left, right and phase at that time."""
+        latest: dict[str, Any] = {"left": initial.left, "right": initial.right, "phase": initial.phase}
+        out = []
+        with self._lock:
+            records = sorted(self.records)
+        for t, _, key, value, events in records:
+            if key is not None:
+                latest[key] = value
+            out.append(Observation(t, Commands(latest["left"], latest["right"], latest["phase"]), events))
+        return tuple(out)
+
+    def _on_brake(self, leg: Leg, msg: Bool, info: dict[str, Any]) -> None:
+        self._record(info, leg.value, bi.brake_of(msg))
+
+    def _on_phase(self, msg: String, info: dict[str, Any]) -> None:
+        self._record(info, "phase", Phase(msg.data))
+
+    def _on_diagnostics(self, msg: DiagnosticArray, info: dict[str, Any]) -> None:
+        self._record(info, None, None, tuple(msg.status))
+
+    def commands(self) -> Commands | None:
+        """The node's current commands (the latest of each latched topic), None until all three came."""
+        v = self.latest
+        if len(v) < 3:
+            return None
+        return Commands(v["left"], v["right"], v["phase"])
+
+    def publish(self, sample: FootSample, base_ns: int) -> None:
+        """One contact message; a load's header stamp is ``base_ns`` + the sample's stamp."""
+        if sample.load is None:
+            self.contact[sample.leg].publish(Bool(data=bool(sample.contact)))
+        else:
+            stamp = base_ns + round(sample.stamp * 1e9)
+            self.wrench[sample.leg].publish(bi.wrench_msg(sample.load, stamp, f"{sample.leg.value}_foot"))
+
+    def matched(self) -> bool:
+        """Every contact publisher has the node's subscription, every output its publisher (this node's
+        /diagnostics publisher included)."""
+        pubs = [*self.wrench.values(), *self.contact.values()]
+        diag = [i for i in self.node.get_publishers_info_by_topic(bi.DIAGNOSTICS_TOPIC)
+                if i.node_name == NODE_NAME and i.node_namespace == (self.namespace or "/")]
+        return (all(p.get_subscription_count() > 0 for p in pubs) and bool(diag)
+                and all(s.get_publisher_count() > 0 for s in self.outputs))
+
+    def unmatched(self) -> bool:
+        """No node is left on the contact topics (the previous process is gone from the graph)."""
+        return all(p.get_subscription_count() == 0 for p in [*self.wrench.values(), *self.contact.values()])
+
+    def transition(self, transition: int, timeout: float = READY_TIMEOUT) -> None:
+        """Ask the node's lifecycle service for a transition; RunnerError unless it succeeds."""
+        label = {Transition.TRANSITION_CONFIGURE: "configure",
+                 Transition.TRANSITION_ACTIVATE: "activate"}.get(transition, str(transition))
+        if not self.change_state.wait_for_service(timeout_sec=timeout):
+            raise RunnerError(f"no lifecycle service {self.change_state.srv_name} after {timeout:g} s")
+        future = self.change_state.call_async(ChangeState.Request(transition=Transition(id=transition)))
+        wait_for(future.done, timeout, f"the node's reply to {label}")
+        if not future.result().success:
+            raise RunnerError(f"the node refused the lifecycle transition {label}")
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self._thread.join(5.0)
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """One expectation over DDS: the DDS result, the pure one, and the transport latency (s)."""
+
+    dds: ExpectationResult
+    pure: ExpectationResult
+    transport: float | None  # s: triggering message -> matching output here; None: no triggered output
+
+
+@dataclass
+class DdsResult:
+    """Outcome of one scenario over DDS."""
+
+    scenario: Scenario
+    verdicts: tuple[Verdict, ...]
+    observations: tuple[Observation, ...]
+    pure: ScenarioResult
+    event_latencies: tuple[float, ...]  # s, per event of the run matched to the pure run's
+    exits: tuple[tuple[str, int | None, bool], ...]  # (signal, exit status, both knees locked after it)
+    problems: list[str] = field(default_factory=list)  # what failed besides the expectations
+
+    @property
+    def passed(self) -> bool:
+        return not self.problems and all(v.dds.passed for v in self.verdicts)
+
+    def report(self) -> str:
+        ok = sum(v.dds.passed for v in self.verdicts)
+        lines = [f"{'PASS' if self.passed else 'FAIL'} {self.scenario.name}: {ok}/{len(self.verdicts)} "
+                 f"expectations over DDS, {latency_text(self.event_latencies)} ({self.scenario.source})"]
+        for v in self.verdicts:
+            r = v.dds
+            lat = "" if r.latency is None else f" [{r.latency * 1e3:.1f} ms after t" + (
+                "" if v.transport is None else f"; message to output {v.transport * 1e3:.2f} ms") + "]"
+            lines.append(f"  {'ok  ' if r.passed else 'FAIL'} #{r.expectation.index} "
+                         f"{r.expectation.describe()}: {r.detail}{lat}")
+        lines += [f"  FAIL {p}" for p in self.problems]
+        return "\n".join(lines)
+
+    def as_json(self) -> dict[str, Any]:
+        def ms(x: float | None) -> float | None:
+            return None if x is None else round(x * 1e3, 3)
+        expectations = [{"index": v.dds.expectation.index, "expectation": v.dds.expectation.describe(),
+                         "passed": v.dds.passed, "detail": v.dds.detail, "latency_ms": ms(v.dds.latency),
+                         "core_latency_ms": ms(v.pure.latency), "transport_ms": ms(v.transport)}
+                        for v in self.verdicts]
+        return {"name": self.scenario.name, "source": self.scenario.source, "passed": self.passed,
+                "expectations": expectations,
+                "event_latency_ms": latency_stats(self.event_latencies),
+                "exits": [{"signal": s, "status": rc, "locked": locked} for s, rc, locked in self.exits],
+                "problems": self.problems}
+
+
+def percentile(values: Sequence[float], q: float) -> float:
+    """The ``q`` quantile (0-1) by nearest rank."""
+    s = sorted(values)
+    return s[min(len(s) - 1, max(0, math.ceil(q * len(s)) - 1))]
+
+
+def latency_stats(values: Sequence[float]) -> dict[str, Any]:
+    """n, median, p99, max in ms."""
+    if not values:
+        return {"n": 0}
+    return {"n": len(values), "median": round(statistics.median(values) * 1e3, 3),
+            "p99": round(percentile(values, 0.99) * 1e3, 3), "max": round(max(values) * 1e3, 3)}
+
+
+def latency_text(values: Sequence[float]) -> str:
+    s = latency_stats(values)
+    if not s["n"]:
+        return "no events"
+    return (f"{s['n']} events, latency median {s['median']:.2f} ms, p99 {s['p99']:.2f} ms, "
+            f"max {s['max']:.2f} ms")
+
+
+def _event_key(e: Event) -> tuple[Any, ...]:
+    return (e.kind, e.leg, e.fault)
+
+
+def _trigger_time(pub_times: dict[float, float], t: float) -> float:
+    """When the message scheduled at ``t`` went out (a timer tick of the pure run: ``t`` itself)."""
+    return pub_times.get(t, t)
+
+
+def event_latencies(dds: Sequence[Observation], pure: ScenarioResult,
+                    pub_times: dict[float, float]) -> list[float]:
+    """Per event of the DDS run, aligned with the pure run's by kind/leg/fault: arrival - trigger."""
+    a = [e for o in pure.observations for e in o.events]
+    b = [e for o in dds for e in o.events]
+    out = []
+    matcher = difflib.SequenceMatcher(a=list(map(_event_key, a)), b=list(map(_event_key, b)), autojunk=False)
+    for block in matcher.get_matching_blocks():
+        for i in range(block.size):
+            out.append(b[block.b + i].time - _trigger_time(pub_times, a[block.a + i].time))
+    return out
+
+
+def _transport(dds: ExpectationResult, pure: ExpectationResult, pure_run: ScenarioResult,
+               pub_times: dict[float, float], restarts: set[float]) -> float | None:
+    """Triggering message -> matching output (None: no message triggered it, e.g. a restart)."""
+    if dds.latency is None or pure.latency is None:
+        return None
+    t = pure.expectation.t
+    match = t + pure.latency
+    if match in restarts or (pure.latency == 0 and all(o.t != t for o in pure_run.observations)):
+        return None  # a restart's output, or already in that state at t
+    return t + dds.latency - _trigger_time(pub_times, match)
+
+
+class ScenarioRun:
+    """One scenario against one node process at a time (see the module docstring)."""
+
+    def __init__(self, link: BrakeLink, scenario: Scenario, node_cmd: Sequence[str], log_dir: Path) -> None:
+        self.link, self.scenario, self.node_cmd, self.log_dir = link, scenario, list(node_cmd), log_dir
+        self.parameters = node_parameters(dict(scenario.overrides))
+        self.exits: list[tuple[str, int | None, bool]] = []
+        self.problems: list[str] = []
+        self.starts = 0
+
+    def start(self, autostart: bool) -> NodeProcess:
+        self.link.reset(timeline=self.starts == 0)
+        self.starts += 1
+        proc = start_node(self.node_cmd, ["-p", f"autostart:={str(autostart).lower()}", *self.parameters],
+                          self.log_dir, f"{self.scenario.name}-{self.starts}", self.link.namespace)
+
+        def alive(what: str) -> bool:
+            if proc.popen.poll() is not None:
+                raise RunnerError(f"the node exited with status {proc.popen.returncode} before {what}: "
+                                  f"{proc.tail()} (log: {proc.log})")
+            return True
+
+        link = self.link
+        try:
+            if not autostart:
+                wait_for(lambda: alive("its lifecycle service") and link.change_state.service_is_ready(),
+                         READY_TIMEOUT, f"the node's lifecycle service (log: {proc.log})")
+                link.transition(Transition.TRANSITION_CONFIGURE)
+            wait_for(lambda: alive("matching") and link.matched() and link.commands() is not None,
+                     READY_TIMEOUT, f"the node's topics to match (log: {proc.log})")
+        except BaseException:
+            proc.stop(signal.SIGKILL)
+            raise
+        return proc
+
+    def stop(self, proc: NodeProcess, sig: signal.Signals) -> None:
+        """Stop ``proc`` with ``sig``: it must exit 0 having published both knees locked."""
+        before = dict(self.link.received)
+        rc = proc.stop(sig)
+        try:
+            wait_for(lambda: all(self.link.received[k] > before[k] for k in ("left", "right")), 2.0,
+                     "the final brake commands")
+            c = self.link.commands()
+            locked = c is not None and c.left is Brake.LOCKED and c.right is Brake.LOCKED
+        except RunnerError:
+            locked = False
+        self.exits.append((sig.name, rc, locked))
+        if rc != 0 or not locked:
+            final = "both knees locked" if locked else "no both-locked command"
+            self.problems.append(f"node stopped by {sig.name}: exit status {rc}, {final} (log: {proc.log})")
+        wait_for(self.link.unmatched, READY_TIMEOUT, "the stopped node to leave the graph")
+
+    def restart(self, proc: NodeProcess, t: float) -> NodeProcess:
+        """The clock stops at ``t``; SIGTERM, a new process, configure, match, activate; the clock runs on."""
+        link = self.link
+        link.clock.freeze(t)
+        link.recording = False
+        self.stop(proc, signal.SIGTERM)
+        link.recording = True
+        proc = self.start(autostart=False)
+        link.transition(Transition.TRANSITION_ACTIVATE)
+        link.clock.run_from(t)
+        return proc
+
+    def run(self) -> DdsResult:
+        link, clock, s = self.link, self.link.clock, self.scenario
+        pure = run_scenario(s)
+        pub_times: dict[float, float] = {}  # scheduled t -> when its first message went out
+        restarts: set[float] = set()
+        proc = self.start(autostart=True)
+        try:
+            initial = link.commands() or SAFE_COMMANDS
+            link.recording = True
+            clock.run_from(0.0)
+            for x in expand(s):
+                if x.t > s.end + EPS:
+                    break
+                clock.sleep_until(x.t)
+                if isinstance(x, Message):
+                    pub_times.setdefault(x.t, clock.now() or x.t)
+                    link.publish(x.sample, clock.origin_ns or 0)
+                else:
+                    proc = self.restart(proc, x.t)
+                    restarts.add(x.t)
+            clock.sleep_until(s.end + TAIL)
+        finally:
+            link.recording = False
+            clock.stop()
+            if proc.popen.poll() is None:
+                self.stop(proc, signal.SIGINT)
+        observations = link.timeline(initial)
+        results = check_expectations(s.expectations, observations, initial)
+        verdicts = tuple(Verdict(d, p, _transport(d, p, pure, pub_times, restarts))
+                         for d, p in zip(results, pure.results, strict=True))
+        latencies = tuple(event_latencies(observations, pure, pub_times))
+        return DdsResult(s, verdicts, observations, pure, latencies, tuple(self.exits), self.problems)
+
+
+def run_dds(scenarios: Sequence[Scenario], node_cmd: Sequence[str] = DEFAULT_NODE_CMD,
+            log_dir: Path | None = None, namespace: str = "",
+            progress: Callable[[DdsResult], None] | None = None) -> list[DdsResult]:
+    """Run each scenario against a fresh node process (in order); logs in ``log_dir`` (default: temp dir)."""
+    if log_dir is None:
+        log_dir = Path(tempfile.mkdtemp(prefix="exo-scenario-"))
+    log_dir.mkdir(parents=True, exist_ok=True)
+    os.environ.setdefault("HOME", str(log_dir))  # rclpy needs a logging directory
+    link = BrakeLink(namespace)
+    results = []
+    try:
+        for s in scenarios:
+            result = ScenarioRun(link, s, node_cmd, log_dir).run()
+            results.append(result)
+            if progress is not None:
+                progress(result)
+    finally:
+        link.close()
+    return results
