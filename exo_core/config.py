@@ -14,9 +14,12 @@ import math
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from enum import Enum
+from pathlib import Path
 from typing import Any
 
-from .errors import ParameterError
+import yaml
+
+from .errors import ExoError, ParameterError
 
 
 @dataclass(frozen=True)
@@ -160,3 +163,19 @@ def to_mapping(obj: Any) -> dict[str, Any]:
         else:
             out[f.name] = value
     return out
+
+
+def read_yaml(path: str | Path, error: type[ExoError], what: str) -> Any:
+    """The YAML document in ``path``; ``error`` with one sentence naming the file (and the line) when
+    it cannot be read or parsed. ``what`` names the kind of file in the message ("model file")."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise error(f"{what} {p} cannot be read: {exc.strerror or exc}.") from None
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark is not None else ""
+        raise error(f"{what} {p} is not valid YAML{where}.") from None

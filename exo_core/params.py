@@ -35,7 +35,7 @@ from typing import Any
 
 import yaml
 
-from .config import check, from_mapping, param, to_mapping
+from .config import check, from_mapping, param, read_yaml, to_mapping
 from .errors import ModelFileError, ParameterError
 
 
@@ -175,16 +175,7 @@ def load_model(path: str | Path) -> ModelParams:
     for a value out of range.
     """
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ModelFileError(f"model file {p} cannot be read: {exc.strerror or exc}.") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}" if mark is not None else ""
-        raise ModelFileError(f"model file {p} is not valid YAML{where}.") from None
+    data = read_yaml(p, ModelFileError, "model file")
     if data is None:
         data = {}
     if not isinstance(data, dict):

@@ -61,8 +61,6 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any, TypeAlias, TypeVar
 
-import yaml
-
 from .brake import (
     EPS,
     SAFE_COMMANDS,
@@ -81,7 +79,7 @@ from .brake import (
     initial_state,
     step,
 )
-from .config import from_mapping, param, spec_of
+from .config import from_mapping, param, read_yaml, spec_of
 from .errors import ExoError, ParameterError
 
 
@@ -730,14 +728,5 @@ def scenario_from_mapping(data: Any, source: str = "<mapping>") -> Scenario:
 def load_scenario(path: str | Path) -> Scenario:
     """Read and parse one scenario YAML file (:class:`ScenarioError` on any problem)."""
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ScenarioError(f"scenario file {p} cannot be read: {exc.strerror or exc}.") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}" if mark is not None else ""
-        raise ScenarioError(f"scenario file {p} is not valid YAML{where}.") from None
+    data = read_yaml(p, ScenarioError, "scenario file")
     return scenario_from_mapping(data, str(p))
