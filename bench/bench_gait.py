@@ -11,11 +11,10 @@ Run: ``.venv/bin/python bench/bench_gait.py [--repeat N]``. Prints medians and r
 from __future__ import annotations
 
 import argparse
-import statistics
-import time
 from dataclasses import replace
 
 import numpy as np
+from _timing import timed
 from scipy.integrate import solve_ivp
 from scipy.optimize import root
 
@@ -24,15 +23,6 @@ from exo_core.double_support import solve_double_support
 from exo_core.gait import GaitSolver, GaitSpec
 from exo_core.model import Case
 from exo_core.params import ModelParams
-
-
-def timed(fn, repeat: int) -> tuple[float, object]:
-    times, out = [], None
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times), out
 
 
 def baseline_bvp(solver: GaitSolver, spec: GaitSpec, w_start: np.ndarray) -> np.ndarray:

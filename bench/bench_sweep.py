@@ -12,9 +12,9 @@ from __future__ import annotations
 
 import argparse
 import os
-import statistics
-import time
 from concurrent.futures import ProcessPoolExecutor
+
+from _timing import timed
 
 from exo_core import fastds, fastflow
 from exo_core.gait import GaitSolver, GaitSpec
@@ -39,15 +39,6 @@ def _warm_up() -> None:
     fastds.warmup()
 
 
-def wall(fn, repeat: int) -> tuple[float, object]:
-    times, out = [], None
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times), out
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--repeat", type=int, default=3)
@@ -55,9 +46,9 @@ def main() -> None:
     _warm_up()
     cores = os.cpu_count() or 1
     model = ModelParams()
-    t_all, rows = wall(lambda: run_sweep(model), args.repeat)
-    t_one, _ = wall(lambda: run_sweep(model, workers=1), args.repeat)
-    t_cold, solved_cold = wall(lambda: cold_sweep(cores), 1)
+    t_all, rows = timed(lambda: run_sweep(model), args.repeat)
+    t_one, _ = timed(lambda: run_sweep(model, workers=1), args.repeat)
+    t_cold, solved_cold = timed(lambda: cold_sweep(cores), 1)
     solved = sum(r.status == "ok" for r in rows)
     print(f"sweep of {len(rows)} gaits ({solved} solved; cold baseline solved {solved_cold})")
     print(f"  warm-started chains, {cores} workers: {t_all:6.2f} s (median of {args.repeat}), target <= 10 s")

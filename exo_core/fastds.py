@@ -18,6 +18,7 @@ import math
 import numpy as np
 from numba import njit
 
+from .fastflow import gauss_solve
 from .model import Array
 
 
@@ -37,6 +38,20 @@ def _term(imp: float, b: float, a: float) -> tuple[float, float, float, float]:
     de_da = aI * (a / d - n2 * sa / (2.0 * d * d))
     de_db = aI * (b / d + n2 * sa / (2.0 * d * d))
     return e, sI * n2 / (2.0 * d), de_db, de_da
+
+
+@njit(cache=True)
+def _affine(t: int, p: Array, cI: Array, BI: Array, cb: Array, Bb: Array, ca: Array, Ba: Array
+            ) -> tuple[float, float, float]:
+    """(impulse, rate before, rate after) of human term t at free parameters p."""
+    imp = cI[t]
+    b = cb[t]
+    a = ca[t]
+    for j in range(p.shape[0]):
+        imp += BI[t, j] * p[j]
+        b += Bb[t, j] * p[j]
+        a += Ba[t, j] * p[j]
+    return imp, b, a
 
 
 @njit(cache=True)
@@ -61,13 +76,7 @@ def energy_points(P: Array, cI: Array, BI: Array, cb: Array, Bb: Array, ca: Arra
             continue
         w = 0.0
         for t in range(h):
-            imp = cI[t]
-            b = cb[t]
-            a = ca[t]
-            for j in range(d):
-                imp += BI[t, j] * P[k, j]
-                b += Bb[t, j] * P[k, j]
-                a += Ba[t, j] * P[k, j]
+            imp, b, a = _affine(t, P[k], cI, BI, cb, Bb, ca, Ba)
             e, _, _, _ = _term(imp, b, a)
             if math.isfinite(e):
                 w += e
@@ -84,13 +93,7 @@ def energy_and_gradient(p: Array, cI: Array, BI: Array, cb: Array, Bb: Array, ca
     grad = np.zeros(d)
     w = 0.0
     for t in range(h):
-        imp = cI[t]
-        b = cb[t]
-        a = ca[t]
-        for j in range(d):
-            imp += BI[t, j] * p[j]
-            b += Bb[t, j] * p[j]
-            a += Ba[t, j] * p[j]
+        imp, b, a = _affine(t, p, cI, BI, cb, Bb, ca, Ba)
         e, dimp, db, da = _term(imp, b, a)
         if not math.isfinite(e):
             continue
@@ -120,38 +123,8 @@ def vertex_bounds(Gp: Array, gp: Array, combos: Array, tol: float) -> tuple[Arra
             for j in range(d):
                 A[i, j] = Gp[r, j]
             rhs[i] = gp[r]
-        # Gaussian elimination with partial pivoting; skip (near-)singular subsets
-        singular = False
-        for col in range(d):
-            piv = col
-            big = abs(A[col, col])
-            for r in range(col + 1, d):
-                if abs(A[r, col]) > big:
-                    big = abs(A[r, col])
-                    piv = r
-            if big < 1e-12:
-                singular = True
-                break
-            if piv != col:
-                for k in range(d):
-                    tmp = A[col, k]
-                    A[col, k] = A[piv, k]
-                    A[piv, k] = tmp
-                tmp = rhs[col]
-                rhs[col] = rhs[piv]
-                rhs[piv] = tmp
-            for r in range(col + 1, d):
-                f = A[r, col] / A[col, col]
-                for k in range(col, d):
-                    A[r, k] -= f * A[col, k]
-                rhs[r] -= f * rhs[col]
-        if singular:
+        if not gauss_solve(A, rhs, x, 1e-12):  # a (near-)singular subset: no vertex
             continue
-        for r in range(d - 1, -1, -1):
-            acc = rhs[r]
-            for k in range(r + 1, d):
-                acc -= A[r, k] * x[k]
-            x[r] = acc / A[r, r]
         ok = True
         for r in range(m):
             acc = -gp[r]

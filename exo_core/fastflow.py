@@ -21,6 +21,44 @@ from numba import njit
 from .model import Array
 
 
+@njit(cache=True)
+def gauss_solve(A: Array, b: Array, x: Array, tiny: float) -> bool:
+    """Solve A x = b (n x n) by Gaussian elimination with partial pivoting, overwriting A and b.
+
+    Returns False (x untouched) when a pivot is at most ``tiny`` in magnitude (a singular system).
+    Shared by the flow (5x5 mass matrices) and the double-support vertex enumeration (d x d).
+    """
+    n = b.shape[0]
+    for c in range(n):
+        piv = c
+        big = abs(A[c, c])
+        for r in range(c + 1, n):
+            if abs(A[r, c]) > big:
+                big = abs(A[r, c])
+                piv = r
+        if big <= tiny:
+            return False
+        if piv != c:
+            for k in range(n):
+                tmp = A[c, k]
+                A[c, k] = A[piv, k]
+                A[piv, k] = tmp
+            tmp = b[c]
+            b[c] = b[piv]
+            b[piv] = tmp
+        for r in range(c + 1, n):
+            f = A[r, c] / A[c, c]
+            for k in range(c, n):
+                A[r, k] -= f * A[c, k]
+            b[r] -= f * b[c]
+    for r in range(n - 1, -1, -1):
+        acc = b[r]
+        for k in range(r + 1, n):
+            acc -= A[r, k] * x[k]
+        x[r] = acc / A[r, r]
+    return True
+
+
 @njit(cache=True, fastmath=False)
 def _accel(t: float, p: Array, w: Array, mu: Array, beta: Array, inertia: Array, g: float, mt: float,
            heel: float, cop_end: float, ly: float, T: float, ankle: bool, out: Array, M: Array, rhs: Array,
@@ -48,32 +86,7 @@ def _accel(t: float, p: Array, w: Array, mu: Array, beta: Array, inertia: Array,
             k0 += beta[j] * w[j] * w[j] * (-lx * cq[j] + ly * sq[j])
         k0 += lx * mt * g
         rhs[0] += k0
-    # Gaussian elimination with partial pivoting
-    for c in range(n):
-        piv = c
-        big = abs(M[c, c])
-        for r in range(c + 1, n):
-            if abs(M[r, c]) > big:
-                big = abs(M[r, c])
-                piv = r
-        if piv != c:
-            for k in range(n):
-                tmp = M[c, k]
-                M[c, k] = M[piv, k]
-                M[piv, k] = tmp
-            tmp = rhs[c]
-            rhs[c] = rhs[piv]
-            rhs[piv] = tmp
-        for r in range(c + 1, n):
-            f = M[r, c] / M[c, c]
-            for k in range(c, n):
-                M[r, k] -= f * M[c, k]
-            rhs[r] -= f * rhs[c]
-    for r in range(n - 1, -1, -1):
-        acc = rhs[r]
-        for k in range(r + 1, n):
-            acc -= M[r, k] * out[k]
-        out[r] = acc / M[r, r]
+    gauss_solve(M, rhs, out, 0.0)
     gamma5 = 0.0
     if ankle:
         s = t / T
