@@ -1,0 +1,200 @@
+"""The plant node's loop without ROS: ticks of simulated time, lockstep with a brake logic, pacing.
+
+:class:`LockstepPlant` runs :class:`~exo_core.plant.Plant` the way :func:`exo_core.closed_loop.simulate`
+does (``advance(1 / contact_rate)``, then the foot loads go out and the brake commands come in), but
+the brake logic is another process, so every answer arrives after some latency. Where the moment of
+an answer changes the walk the loop waits for it (wall clock) before the next tick, so the brake
+logic's reaction and not the transport decides when a brake acts:
+
+* at a pending touchdown, for the landing knee's lock (``touchdown_timeout``): the impact uses the
+  brakes in force when it is applied;
+* after an impact with the trailing knee still braked (and at the start from standing), after every
+  tick, for the trailing knee's release (``release_sync``): the release comes a debounce after the
+  trailing foot is seen unloaded, and one tick (1 ms) later costs the human about 10% more energy in
+  that step (measured with :func:`~exo_core.closed_loop.simulate`, debounce 2 ms vs 3 ms).
+
+Elsewhere a command is applied when it arrives. With answers inside the waits the loop reproduces
+``simulate`` exactly (``tests/core/test_lockstep.py`` runs it against the brake core answering
+synchronously). :class:`Pacer` keeps simulated time at ``real_time_factor`` times wall time.
+Wall times are arguments (seconds of a monotonic clock): no clock is read here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from .brake import Leg
+from .closed_loop import LoopConfig
+from .config import param, spec_of
+from .plant import Plant, PlantEvent, StepRecord, other
+
+#: Simulated-time period of the stick-figure markers (~30 Hz).
+MARKER_PERIOD = 1.0 / 30.0
+
+
+@dataclass(frozen=True)
+class PlantRunConfig:
+    """How the plant node runs the plant: sample rate, pacing, lockstep waits, length of the walk."""
+
+    contact_rate: float = field(default=1000.0, metadata={"spec": spec_of(LoopConfig, "contact_rate")})
+    real_time_factor: float = param(1.0, "simulated seconds per wall second (0 or less, or 'max' on the "
+                                    "command line: as fast as possible)", "", None, 1000.0)
+    steps: int = param(0, "stop integrating after this many completed steps (0: walk until stopped)", "",
+                       0, 100000)
+    touchdown_timeout: float = param(0.2, "at a touchdown, the longest wall time waited for the landing "
+                                     "knee's brake command before the impact", "s", 0.0, 10.0)
+    release_sync: float = param(0.02, "after an impact, the longest wall time waited after each sample for "
+                                "the trailing knee's release (lockstep with the brake logic; 0: no wait)",
+                                "s", 0.0, 1.0)
+    paused: bool = param(False, "hold the simulation (simulated time stands still); false starts or resumes "
+                         "it")
+
+
+@dataclass(frozen=True)
+class Wait:
+    """A brake command the loop waits for before its next tick."""
+
+    leg: Leg
+    locked: bool  # the command waited for (True: lock)
+    timeout: float  # s of wall time
+    why: str  # "touchdown" or "release"
+
+
+@dataclass
+class Tick:
+    """What one tick produced: plant events, steps completed (double support included), the wait it
+    ends in, whether the markers are due, and whether the walk ended now (its steps, or a fall)."""
+
+    events: list[PlantEvent]
+    completed: list[StepRecord]
+    wait: Wait | None
+    markers: bool
+    ended: bool
+
+
+@dataclass
+class WaitStats:
+    """How the waits went: answered (and the slowest answer, s of wall time), timed out, wall time spent."""
+
+    answered: dict[str, int] = field(default_factory=lambda: {"touchdown": 0, "release": 0})
+    timeouts: dict[str, int] = field(default_factory=lambda: {"touchdown": 0, "release": 0})
+    slowest: dict[str, float] = field(default_factory=lambda: {"touchdown": 0.0, "release": 0.0})
+    waited: float = 0.0
+
+
+class LockstepPlant:
+    """The plant stepped at the contact rate, with the waits of the module docstring."""
+
+    def __init__(self, plant: Plant, config: PlantRunConfig) -> None:
+        self.plant = plant
+        self.config = config
+        self.dt = 1.0 / config.contact_rate
+        self.commands: dict[Leg, bool | None] = {Leg.LEFT: None, Leg.RIGHT: None}  # as last received
+        self.wait: Wait | None = None
+        self.deadline = 0.0
+        self.since = 0.0
+        self.stats = WaitStats()
+        self._reported = 0  # steps handed out as completed
+        self._next_marker = 0.0
+        self._ended = False
+
+    @property
+    def finished(self) -> bool:
+        """True once ``steps`` steps are complete (0: never)."""
+        p = self.plant
+        n = self.config.steps
+        return bool(n) and len(p.steps) >= n and not (p.awaiting_release or p.touchdown_pending)
+
+    @property
+    def running(self) -> bool:
+        """False after a fall or the last step."""
+        return self.plant.fallen is None and not self.finished
+
+    def command(self, leg: Leg, locked: bool, wall: float) -> bool:
+        """A brake command received at wall time ``wall``; True if it was the one waited for."""
+        self.commands[leg] = locked
+        self.plant.command_brake(leg, locked)
+        w = self.wait
+        if w is None or w.leg is not leg or w.locked is not locked:
+            return False
+        self._end_wait(wall, answered=True)
+        return True
+
+    def expire(self, wall: float) -> Wait | None:
+        """End the wait if its deadline has passed at ``wall`` (a timeout); returns the wait that expired."""
+        w = self.wait
+        if w is None or wall < self.deadline:
+            return None
+        self._end_wait(wall, answered=False)
+        return w
+
+    def _end_wait(self, wall: float, answered: bool) -> None:
+        w = self.wait
+        assert w is not None
+        spent = wall - self.since
+        self.stats.waited += spent
+        if answered:
+            self.stats.answered[w.why] += 1
+            self.stats.slowest[w.why] = max(self.stats.slowest[w.why], spent)
+        else:
+            self.stats.timeouts[w.why] += 1
+        self.wait = None
+
+    def expected(self) -> Wait | None:
+        """The brake command the walk waits for now (see the module docstring), if any."""
+        p = self.plant
+        if not p.exo or p.fallen is not None:
+            return None
+        if p.touchdown_pending:
+            leg = other(p.stance)
+            if self.commands[leg] is not True:
+                return Wait(leg, True, self.config.touchdown_timeout, "touchdown")
+        elif p.awaiting_release and self.config.release_sync > 0.0:
+            leg = other(p.stance)
+            if self.commands[leg] is not False:
+                return Wait(leg, False, self.config.release_sync, "release")
+        return None
+
+    def tick(self, wall: float) -> Tick:
+        """One sample period of simulated time (nothing once the walk ended), then the wait it ends in."""
+        p = self.plant
+        events = p.advance(self.dt) if self.running else []
+        done = len(p.steps) - (1 if p.steps and p.awaiting_release else 0)
+        completed = list(p.steps[self._reported:done])
+        self._reported = max(self._reported, done)
+        markers = p.time >= self._next_marker - 1e-12
+        if markers:
+            self._next_marker = p.time + MARKER_PERIOD
+        ended = not self.running and not self._ended
+        self._ended = self._ended or ended
+        self.wait = None if ended else self.expected()
+        if self.wait is not None:
+            self.deadline, self.since = wall + self.wait.timeout, wall
+        return Tick(events, completed, self.wait, markers, ended)
+
+
+class Pacer:
+    """Whether the next tick is due: simulated time follows ``factor`` x wall time (factor <= 0: always).
+
+    Lagging by more than ``slack`` simulated seconds (after a wait, a re-plan, a slow spell) restarts the
+    schedule from where the walk is instead of catching up in a burst.
+    """
+
+    def __init__(self, factor: float, slack: float = 0.05) -> None:
+        self.factor = factor
+        self.slack = slack
+        self.wall0 = self.sim0 = 0.0
+
+    def restart(self, wall: float, sim: float) -> None:
+        """Schedule from (wall, sim) on."""
+        self.wall0, self.sim0 = wall, sim
+
+    def due(self, wall: float, sim: float) -> bool:
+        """True when the tick from ``sim`` should run at ``wall``."""
+        if self.factor <= 0.0:
+            return True
+        target = self.sim0 + self.factor * (wall - self.wall0)
+        if target - sim > self.slack:
+            self.restart(wall, sim)
+            return True
+        return sim < target

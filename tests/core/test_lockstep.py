@@ -1,0 +1,124 @@
+"""exo_core.lockstep (the plant node's loop without ROS) against exo_core.closed_loop.simulate.
+
+The brake logic is emulated as the node runs it: one core step per foot-load message, commands sent
+only when they change, answers arriving "later" (after the tick, before the wait is checked).
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from exo_core import brake as bk
+from exo_core.closed_loop import LoopConfig, simulate
+from exo_core.gait import GaitResult, GaitSolver, GaitSpec
+from exo_core.lockstep import LockstepPlant, Pacer, PlantRunConfig
+from exo_core.model import Case
+from exo_core.params import ModelParams
+from exo_core.plant import Plant, PlantConfig
+
+SPEC = GaitSpec(0.5, 0.45)
+BRAKES = bk.BrakeConfig(debounce=0.002)
+_PLANS: dict[Case, tuple[GaitSolver, GaitResult]] = {}
+
+
+def planned(case: Case) -> tuple[GaitSolver, GaitResult]:
+    if case not in _PLANS:
+        solver = GaitSolver(ModelParams(), case)
+        _PLANS[case] = (solver, solver.solve(SPEC))
+    return _PLANS[case]
+
+
+class NodeLikeBrakes:
+    """The brake node's behaviour: one step per message (left, then right), changes only."""
+
+    def __init__(self) -> None:
+        self.state = bk.initial_state(0.0)
+        self.sent: bk.Commands | None = None
+
+    def feed(self, sim: LockstepPlant) -> list[tuple[bk.Leg, bool]]:
+        smp = sim.plant.sample()
+        t = sim.plant.time
+        out = []
+        for leg in bk.Leg:
+            sample = bk.FootSample(leg, t, load=smp.ground[leg][1])
+            self.state, cmd, _ = bk.step(self.state, bk.Inputs(t, (sample,)), BRAKES)
+            for b in bk.Leg:
+                if self.sent is None or cmd.brake(b) is not self.sent.brake(b):
+                    out.append((b, cmd.brake(b) is bk.Brake.LOCKED))
+            self.sent = cmd
+        return out
+
+
+def lockstep_walk(case: Case, steps: int, release_sync: float = 0.02) -> LockstepPlant:
+    """Answers take a tick to arrive: the loop gets them before its next tick only when it waits."""
+    solver, plan = planned(case)
+    run = PlantRunConfig(steps=steps, release_sync=release_sync)
+    sim = LockstepPlant(Plant(solver, plan, PlantConfig()), run)
+    brakes = NodeLikeBrakes()
+    wall = 0.0
+    in_flight = brakes.feed(sim)
+    while sim.running:
+        if sim.wait is None:  # not waiting: the tick runs before the answers of the last samples arrive
+            tick = sim.tick(wall)
+            late, in_flight = in_flight, brakes.feed(sim)
+            in_flight = late + in_flight
+            if tick.wait is None:
+                continue
+        wall += 0.001
+        for leg, locked in in_flight:
+            sim.command(leg, locked, wall)
+        in_flight = []
+        w = sim.wait
+        if w is not None:  # not answered: wait out the timeout
+            assert w.why == "release", "a touchdown lock must be answered at once"
+            assert sim.expire(wall + w.timeout) == w
+    return sim
+
+
+@pytest.mark.parametrize("case", [Case.EXO, Case.ALONE], ids=lambda c: c.value)
+def test_lockstep_reproduces_the_closed_loop_exactly(case: Case) -> None:
+    solver, plan = planned(case)
+    ref = simulate(solver, plan, PlantConfig(), BRAKES, LoopConfig(steps=3))
+    sim = lockstep_walk(case, 3)
+    assert ref.success and sim.plant.fallen is None and sim.finished
+    assert [(s.t_start, s.t_end, s.W_ss, s.W_ds) for s in sim.plant.steps] == \
+        [(s.t_start, s.t_end, s.W_ss, s.W_ds) for s in ref.steps]
+    if case is Case.EXO:
+        assert sim.stats.answered == {"touchdown": 3, "release": 4}  # the start and three steps
+        assert sim.stats.timeouts["touchdown"] == 0 and sim.stats.timeouts["release"] >= 8
+    else:
+        assert sim.stats.answered == {"touchdown": 0, "release": 0}
+
+
+def test_without_release_sync_a_late_release_changes_the_walk() -> None:
+    """The reason for the release wait: answered one tick later, the release costs the human more."""
+    sim = lockstep_walk(Case.EXO, 2, release_sync=0.0)
+    solver, plan = planned(Case.EXO)
+    ref = simulate(solver, plan, PlantConfig(), BRAKES, LoopConfig(steps=2))
+    assert [s.t_end for s in sim.plant.steps] != [s.t_end for s in ref.steps] or \
+        [s.W for s in sim.plant.steps] != [s.W for s in ref.steps]
+
+
+def test_completed_steps_are_handed_out_once_with_their_double_support() -> None:
+    solver, plan = planned(Case.EXO)
+    sim = LockstepPlant(Plant(solver, plan, PlantConfig(stand_time=0.0)), PlantRunConfig(steps=2))
+    seen = []
+    while sim.running:
+        tick = sim.tick(0.0)
+        seen += tick.completed
+        w = sim.wait
+        if w is not None:
+            sim.command(w.leg, w.locked, 0.0)
+    assert [s.index for s in seen] == [0, 1]
+    assert all(s.applied is not None and s.applied.t_push_off >= s.applied.t_touchdown for s in seen)
+    last = sim.tick(0.0)
+    assert last.events == [] and last.completed == [] and not last.ended
+
+
+def test_pacer() -> None:
+    p = Pacer(2.0, slack=0.05)
+    p.restart(10.0, 1.0)
+    assert p.due(10.0, 0.999) and not p.due(10.0, 1.0)
+    assert p.due(10.01, 1.019) and not p.due(10.01, 1.02)
+    assert p.due(11.0, 1.02) and p.sim0 == 1.02 and p.wall0 == 11.0  # far behind: restarted
+    assert Pacer(0.0).due(0.0, 1e9) and Pacer(-1.0).due(0.0, 1e9)
