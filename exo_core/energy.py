@@ -67,8 +67,9 @@ JOINT_NAMES = tuple(f"{leg.value}_{joint}" for leg in (Leg.LEFT, Leg.RIGHT)
                     for joint in ("hip", "knee", "ankle"))
 #: Work on the non-stance ankle above this fraction of a segment's work: the stance changed inside it.
 MIXED_FRACTION = 1e-3
-#: Stamps closer than this are the same instant, s (ROS stamps are integer nanoseconds).
-TIME_EPS = 1e-9
+#: Stamps closer than this are the same instant, s (ROS stamps are whole nanoseconds; a stamp plus a
+#: duration, each rounded to the nanosecond, may differ from the rounded sum by 1 ns).
+TIME_EPS = 1e-8
 #: Joint rates below this are "at rest", rad/s.
 REST_SPEED = 1e-9
 _INFER_INTERVALS = 20  # intervals whose median is the period when joint_state_rate is 0
@@ -82,6 +83,22 @@ class MeterConfig:
                                     "median interval of the first samples)", "Hz", 0.0, 100000.0)
     gap_factor: float = param(1.5, "an interval between joint-state stamps longer than this many periods is "
                               "a gap (missed samples)", "", 1.0, 100.0, lo_open=True)
+
+
+@dataclass(frozen=True)
+class MonitorConfig:
+    """Parameters of the energy monitor node (``exo_nodes.energy_monitor``): the meter and the recorder."""
+
+    meter: MeterConfig = param(MeterConfig(), "the energy recomputation")
+    bag: str = param("", "bag directory to record every topic of the graph into ('': no recording); it "
+                     "must not exist yet")
+    chunk_size: int = param(4096, "MCAP chunk size of the recording: what a SIGKILL can lose at most",
+                            "bytes", 64, 2**30)
+    flush_period: float = param(0.5, "the open chunk is written when its first message is this old (wall "
+                                "time): what a SIGKILL can lose at most", "s", 0.001, 60.0)
+    discovery_period: float = param(0.25, "period of the recorder's look for new topics (wall time)", "s",
+                                    0.01, 60.0)
+    summary_period: float = param(1.0, "period of the /diagnostics summary (wall time)", "s", 0.05, 3600.0)
 
 
 @dataclass(frozen=True)

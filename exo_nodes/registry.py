@@ -45,6 +45,8 @@ class NodeEntry:
 
 NODES: tuple[NodeEntry, ...] = (
     NodeEntry("brake_logic", "brake_logic", "knee-brake state machine: foot contact in, brake commands out"),
+    NodeEntry("energy_monitor", "energy_monitor", "the human's energy per step from the published data; "
+              "records every topic to a rosbag2 MCAP bag"),
 )
 
 

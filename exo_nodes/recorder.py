@@ -1,0 +1,211 @@
+"""Record every topic of the graph into a rosbag2 bag (``exo_core.bag.BagWriter``), from inside a node.
+
+The energy monitor owns one (parameter ``bag``). What it does:
+
+* **discovery**: every ``discovery_period`` s of wall time (a steady-clock timer: with ``use_sim_time`` a
+  ROS timer would not run before ``/clock``) it lists the graph's topics (``get_topic_names_and_types``)
+  and subscribes to each new one that has a publisher, *raw* (CDR bytes, nothing is deserialized).
+* **QoS**: adapted to the publishers' offered profiles (``get_publishers_info_by_topic``), as rosbag2
+  does: reliable if every publisher is reliable (else best effort, which matches both), transient-local
+  if every publisher is (so latched messages sent before the recorder joined arrive), else volatile;
+  keep-last :data:`DEPTH`. A publisher that joins later with a weaker profile (best effort on a
+  reliable subscription, volatile on a transient-local one) would not match: the subscription is then
+  made again with the weaker profile. The bag's ``offered_qos_profiles`` of a topic are the publishers'
+  profiles when its first message arrives (``exo_core.bag.qos_yaml``).
+* **taps**: topics the node also reads (the monitor's joint states and double supports) are subscribed
+  at once with the node's own QoS, and each message is handed, deserialized, to the node's callback: one
+  subscription per topic, one copy on the wire.
+* **times**: log time = the middleware's receive time, publish time = the source timestamp (both wall
+  clock ns, as ``ros2 bag record`` without ``--use-sim-time``); the sequence is the publication's sequence
+  number. Simulated time is in the messages' headers and on ``/clock``, which is recorded like any topic.
+* **crash safety**: the writer's small chunks (``chunk_size``) and flushes (``flush_period`` of wall time,
+  also from its background thread) bound what a SIGKILL loses; :meth:`close` (SIGINT/SIGTERM, via the
+  node's ``on_exit``) writes the last chunk, the summary and ``metadata.yaml``.
+
+A topic whose type is not installed here, or that has several types, is not recorded; it is reported in
+:attr:`Recorder.skipped` (and on the node's ``/diagnostics``).
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
+from rclpy.subscription import Subscription
+
+from exo_core.bag import INFINITE, BagError, BagWriter, QosProfile, QosTime, qos_yaml
+
+DEPTH = 1000  # keep-last depth of every recording subscription (~1 s of a 1 kHz stream)
+_INFINITE_NS = 2**63 - 1
+
+
+@dataclass(frozen=True)
+class Tap:
+    """A topic the node reads too: its message class, QoS and callback (called with the message)."""
+
+    msg_type: Any
+    qos: QoSProfile
+    callback: Callable[[Any], None]
+
+
+def message_class(type_name: str) -> Any:
+    """The Python class of ``pkg/msg/Type`` (ImportError/AttributeError if it is not installed)."""
+    pkg, _, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{pkg}.msg"), name)
+
+
+def _qos_time(d: Duration) -> QosTime:
+    ns = d.nanoseconds
+    return INFINITE if ns >= _INFINITE_NS or ns < 0 else QosTime(ns // 1_000_000_000, ns % 1_000_000_000)
+
+
+def offered_profile(q: QoSProfile) -> QosProfile:
+    """A publisher's offered QoS (from the graph) as rosbag2 records it."""
+    return QosProfile(history=q.history.name.lower(), depth=int(q.depth),
+                      reliability=q.reliability.name.lower(), durability=q.durability.name.lower(),
+                      deadline=_qos_time(q.deadline),
+                      lifespan=_qos_time(q.lifespan), liveliness=q.liveliness.name.lower(),
+                      liveliness_lease_duration=_qos_time(q.liveliness_lease_duration),
+                      avoid_ros_namespace_conventions=bool(q.avoid_ros_namespace_conventions))
+
+
+def adapted_qos(offered: list[QoSProfile]) -> QoSProfile:
+    """The recording subscription's QoS for these publishers' profiles (module docstring)."""
+    reliable = all(q.reliability == ReliabilityPolicy.RELIABLE for q in offered)
+    latched = all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL for q in offered)
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=DEPTH,
+                      reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
+
+
+def _weaker(required: QoSProfile, current: QoSProfile) -> bool:
+    return ((required.reliability == ReliabilityPolicy.BEST_EFFORT
+             and current.reliability == ReliabilityPolicy.RELIABLE)
+            or (required.durability == DurabilityPolicy.VOLATILE
+                and current.durability == DurabilityPolicy.TRANSIENT_LOCAL))
+
+
+@dataclass
+class _Topic:
+    name: str
+    type: str
+    msg_type: Any
+    qos: QoSProfile
+    subscription: Subscription
+    tap: Tap | None = None
+    declared: bool = False  # add_topic done (at the first message)
+    received: int = 0
+
+
+class Recorder:
+    """Records the graph of ``node`` into the bag directory ``path`` (module docstring)."""
+
+    def __init__(self, node: Node, path: str | Path, *, chunk_size: int = 4096, flush_period: float = 0.5,
+                 discovery_period: float = 0.25, taps: dict[str, Tap] | None = None) -> None:
+        self.node = node
+        self.writer = BagWriter(path, chunk_size=chunk_size, flush_period=flush_period,
+                                library="exo_nodes.recorder (exo_core.bag)")
+        self.topics: dict[str, _Topic] = {}
+        self.skipped: dict[str, str] = {}  # topic -> why it is not recorded
+        self.errors = 0  # messages the writer refused (logged once)
+        self.closed = False
+        for name, tap in (taps or {}).items():
+            full = node.resolve_topic_name(name)
+            type_name = _type_name(tap.msg_type)
+            self._subscribe(full, type_name, tap.msg_type, tap.qos, tap)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.timer = node.create_timer(discovery_period, self.discover, clock=steady)
+        self.discover()
+
+    @property
+    def path(self) -> Path:
+        return self.writer.path
+
+    def discover(self) -> None:
+        """Subscribe to new topics; re-subscribe where a new publisher needs a weaker profile."""
+        if self.closed:
+            return
+        for name, types in self.node.get_topic_names_and_types():
+            if name in self.skipped:
+                continue
+            offered = [i.qos_profile for i in self.node.get_publishers_info_by_topic(name)]
+            if not offered:
+                continue  # no publisher yet: nothing to match
+            topic = self.topics.get(name)
+            if topic is not None:
+                required = adapted_qos(offered)
+                if topic.tap is None and _weaker(required, topic.qos):
+                    self.node.destroy_subscription(topic.subscription)
+                    topic.qos = required
+                    topic.subscription = self._raw_subscription(name, topic.msg_type, required)
+                continue
+            if len(types) != 1:
+                self._skip(name, f"several types: {', '.join(types)}")
+                continue
+            try:
+                msg_type = message_class(types[0])
+            except (ImportError, AttributeError, ValueError) as exc:
+                self._skip(name, f"type {types[0]} is not installed here ({exc})")
+                continue
+            self._subscribe(name, types[0], msg_type, adapted_qos(offered), None)
+
+    def _skip(self, name: str, why: str) -> None:
+        self.skipped[name] = why
+        self.node.get_logger().warning(f"not recording {name}: {why}")
+
+    def _subscribe(self, name: str, type_name: str, msg_type: Any, qos: QoSProfile, tap: Tap | None) -> None:
+        sub = self._raw_subscription(name, msg_type, qos)
+        self.topics[name] = _Topic(name, type_name, msg_type, qos, sub, tap)
+
+    def _raw_subscription(self, name: str, msg_type: Any, qos: QoSProfile) -> Subscription:
+        def on_message(data: bytes, info: dict[str, Any]) -> None:
+            self._on_message(name, data, info)
+        return self.node.create_subscription(msg_type, name, on_message, qos, raw=True)
+
+    def _on_message(self, name: str, data: bytes, info: dict[str, Any]) -> None:
+        topic = self.topics[name]
+        topic.received += 1
+        if not self.closed:
+            try:
+                if not topic.declared:
+                    infos = self.node.get_publishers_info_by_topic(name)
+                    self.writer.add_topic(name, topic.type, qos_yaml([offered_profile(i.qos_profile)
+                                                                      for i in infos]))
+                    topic.declared = True
+                recv = int(info.get("received_timestamp") or 0)
+                src = int(info.get("source_timestamp") or recv)
+                seq = int(info.get("publication_sequence_number") or 0) % 2**32
+                self.writer.write(name, data, recv, src, sequence=seq)
+            except BagError as exc:
+                self.errors += 1
+                if self.errors == 1:
+                    self.node.get_logger().error(f"recording {name}: {exc}")
+        if topic.tap is not None:
+            topic.tap.callback(deserialize_message(data, topic.tap.msg_type))
+
+    @property
+    def counts(self) -> dict[str, int]:
+        """Messages written per topic."""
+        return self.writer.topic_counts
+
+    def close(self) -> None:
+        """Stop recording and finish the bag (last chunk, summary, metadata.yaml). Idempotent."""
+        if self.closed:
+            return
+        self.closed = True
+        self.node.destroy_timer(self.timer)
+        self.writer.close()
+
+
+def _type_name(msg_type: Any) -> str:
+    """``pkg/msg/Type`` of a message class."""
+    module = msg_type.__module__.split(".")
+    return f"{module[0]}/msg/{msg_type.__name__}"
