@@ -70,6 +70,7 @@ __all__ = [
     "parse_remaps",
     "plan_topics",
     "playback_window",
+    "progress_line",
     "schedule",
     "validate_replay_config",
 ]
@@ -86,8 +87,8 @@ class Progress(Enum):
     """When the progress line is written to stderr."""
 
     AUTO = "auto"  # when stderr is a terminal
-    ON = "on"
-    OFF = "off"
+    ALWAYS = "always"
+    NEVER = "never"  # (not on/off: YAML, and so `-p progress:=on`, reads those as booleans)
 
 
 @dataclass(frozen=True)
@@ -116,7 +117,7 @@ class ReplayConfig:
     allow_truncated: bool = param(False, "play the intact part of a truncated bag (writer killed) instead of "
                                          "refusing it")
     progress: Progress = param(Progress.AUTO, "progress line on stderr: auto (when stderr is a terminal), "
-                                              "on or off")
+                                              "always or never")
     spin_margin: float = param(0.002, "busy-wait this long before each due time instead of sleeping",
                                "s", lo=0.0, hi=0.1)
     stats_file: str = param("", "write the lateness statistics (JSON) here at exit; empty: none")
@@ -611,6 +612,7 @@ class Player:
         self.clock.hold(True, now_ns())  # until the first pass begins
         self.lateness: array[int] = array("q")
         self.published = 0
+        self.first_publish_ns = self.last_publish_ns = 0  # steady times of the first and last publish
         self.loop = 0
         self.last_item: Item | None = None
         self.error: BaseException | None = None
@@ -775,5 +777,25 @@ class Player:
 
     def _emit(self, item: Item) -> None:
         self._publish(item)
+        self.last_publish_ns = self._now()
+        if not self.published:
+            self.first_publish_ns = self.last_publish_ns
         self.published += 1
         self.last_item = item
+
+    def status(self) -> str:
+        """``RUNNING``, ``PAUSED``, ``DELAYED`` (waiting for a pass) or ``DONE``."""
+        with self._cond:
+            if self._ctl.done:
+                return "DONE"
+            return "PAUSED" if self.clock.paused else "DELAYED" if self.clock.held else "RUNNING"
+
+
+def progress_line(player: Player, window_start_ns: int, end_ns: int) -> str:
+    """The progress line: status, bag time (s since the epoch), position in the window, pass, rate, count."""
+    now = player.bag_time()
+    t = f"{now // 1_000_000_000}.{now % 1_000_000_000:09d}"
+    pos = (now - window_start_ns) / 1e9
+    total = max(0, end_ns - window_start_ns) / 1e9
+    return (f"[{player.status()}]  Bag Time {t}  Duration {pos:.3f}/{total:.3f}  Pass {player.loop + 1}  "
+            f"Rate {player.rate:g}  Published {player.published}")

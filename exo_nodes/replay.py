@@ -1,0 +1,219 @@
+"""replay: a bag's messages with their recorded timing and QoS, as ``ros2 bag play`` (msgs_doc/replay.md).
+
+The schedule, the clock and the timing loop are :mod:`exo_core.playback`'s; this node opens the bag, makes one
+publisher per played topic (the recorded type, imported from its name; CDR bytes published as they are),
+runs the :class:`~exo_core.playback.Player` in a thread of its own and serves rosbag2's player controls with
+std_srvs/Trigger (``~/pause``, ``~/resume``, ``~/toggle_paused``, ``~/is_paused``, ``~/play_next``) and the
+``rate`` parameter (rosbag2's ``set_rate``/``get_rate``). ``clock`` > 0 publishes bag time on ``/clock``
+(steady timer). At the end of playback the process exits (0); the lateness of the timed publishes is logged
+(and written to ``stats_file``). Bad input -- a bag that cannot be read, a type whose package is missing, a
+malformed option -- is one line on stderr and exit status 2.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import sys
+import threading
+import traceback
+from functools import partial
+from typing import Any
+
+from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
+from rclpy.exceptions import InvalidParameterTypeException, ParameterUninitializedException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.time import Time
+from rosgraph_msgs.msg import Clock as ClockMsg
+from std_srvs.srv import Trigger
+
+from exo_core.bag import open_bag
+from exo_core.errors import ExoError, ParameterError
+from exo_core.msgdefs import split_type_name, wheel_for_package
+from exo_core.playback import (
+    Player,
+    Progress,
+    PublisherQos,
+    ReplayConfig,
+    TopicFilter,
+    load_qos_overrides,
+    parse_remaps,
+    plan_topics,
+    playback_window,
+    progress_line,
+    schedule,
+    validate_replay_config,
+)
+from exo_nodes._lifecycle import run_node
+from exo_nodes.parameters import config_from_node, declare_config
+
+CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)  # rclcpp::ClockQoS, rclpy's /clock
+ARRAYS = {"topics": "play only these topics (recorded names; with topics_regex: either admits a topic)",
+          "exclude_topics": "never play these topics", "remap": "publish recorded topics under other names: "
+                                                                "old:=new rules"}
+PROGRESS_PERIOD, PLAY_NEXT_TIMEOUT, JOIN_TIMEOUT = 0.25, 5.0, 2.0  # s
+
+
+def message_class(type_name: str, topic: str) -> Any:
+    pkg, ns, name = split_type_name(type_name)
+    try:
+        return getattr(importlib.import_module(f"{pkg}.{ns}"), name)
+    except ModuleNotFoundError:
+        raise ExoError(f"{topic}: message package {pkg!r} (type {type_name}) is not installed; install it "
+                       f"with `pip install {wheel_for_package(pkg)}`, or skip such topics with "
+                       "--skip-unknown-types (-p skip_unknown_types:=true)") from None
+    except AttributeError:
+        raise ExoError(f"{topic}: the installed package {pkg!r} has no type {type_name}") from None
+
+
+def qos_profile(q: PublisherQos) -> QoSProfile:
+    return QoSProfile(history=HistoryPolicy.get_from_short_key(q.history), depth=q.depth,
+                      reliability=ReliabilityPolicy.get_from_short_key(q.reliability),
+                      durability=DurabilityPolicy.get_from_short_key(q.durability),
+                      deadline=Duration(nanoseconds=q.deadline_ns),
+                      lifespan=Duration(nanoseconds=q.lifespan_ns),
+                      liveliness=LivelinessPolicy.get_from_short_key(q.liveliness),
+                      liveliness_lease_duration=Duration(nanoseconds=q.liveliness_lease_duration_ns),
+                      avoid_ros_namespace_conventions=q.avoid_ros_namespace_conventions)
+
+
+class Replay(Node):
+    def __init__(self) -> None:
+        super().__init__("replay")
+        declare_config(self, ReplayConfig, validator=validate_replay_config)
+        cfg = self.cfg = config_from_node(self, ReplayConfig, validator=validate_replay_config)
+        arrays = {name: self.string_array(name, doc) for name, doc in ARRAYS.items()}
+        selection = TopicFilter(tuple(arrays["topics"]), tuple(arrays["exclude_topics"]), cfg.topics_regex,
+                                cfg.exclude_regex)
+        path = cfg.qos_profile_overrides_path
+        overrides = load_qos_overrides(path) if path else {}
+        self.bag = open_bag(cfg.bag, allow_truncated=cfg.allow_truncated)
+        remaps = parse_remaps(arrays["remap"])
+        plans, warnings = plan_topics(self.bag.info.topics, selection, remaps, overrides)
+        self.pubs, played = {}, []
+        for p in plans:
+            try:
+                cls = message_class(p.type, p.topic)
+            except ExoError as exc:
+                if not cfg.skip_unknown_types:
+                    raise
+                warnings.append(f"skipped {exc}")
+                continue
+            self.pubs[p.topic] = self.create_publisher(cls, p.output, qos_profile(p.qos))
+            played.append(p)
+            self.get_logger().info(f"{p.topic} -> {p.output} [{p.type}] {p.count} messages, QoS "
+                                   f"{p.qos.describe()}{f' ({p.qos_note})' if p.qos_note else ''}")
+        for w in warnings:
+            self.get_logger().warning(w)
+        self.window = playback_window(self.bag.info.start_ns, cfg)
+        self.player = Player(schedule(self.bag, played, self.window, loop=cfg.loop, delay=cfg.delay),
+                             self.publish, start_ns=self.window.start_ns, rate=cfg.rate,
+                             start_paused=cfg.start_paused, spin_margin=cfg.spin_margin)
+        self.failure: str | None = None
+        self.status = 2  # exit status after a failure
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        if cfg.clock > 0:
+            self.clock_pub = self.create_publisher(ClockMsg, "/clock", CLOCK_QOS)
+            self.create_timer(1.0 / cfg.clock, self.publish_clock, clock=steady)
+        auto = cfg.progress is Progress.AUTO and sys.stderr.isatty()
+        self.progress = cfg.progress is Progress.ALWAYS or auto
+        if self.progress:
+            self.create_timer(PROGRESS_PERIOD, self.show_progress, clock=steady)
+        for name, action in (("pause", self.player.pause), ("resume", self.player.resume),
+                             ("toggle_paused", self.player.toggle_paused), ("is_paused", lambda: None),
+                             ("play_next", lambda: self.player.play_next(PLAY_NEXT_TIMEOUT))):
+            self.create_service(Trigger, f"~/{name}", partial(self.on_control, name, action))
+        self.add_post_set_parameters_callback(self.on_parameters)
+        self.finished = self.create_guard_condition(self.on_finished)
+        self.thread = threading.Thread(target=self.play, name="replay", daemon=True)
+        self.thread.start()
+
+    def string_array(self, name: str, doc: str) -> list[str]:
+        kind = Parameter.Type.STRING_ARRAY
+        try:
+            self.declare_parameter(name, kind, ParameterDescriptor(description=doc, read_only=True,
+                                                                   type=kind.value))
+            return list(self.get_parameter(name).value)
+        except ParameterUninitializedException:
+            return []
+        except InvalidParameterTypeException:
+            raise ParameterError(f"{name} must be a list of strings, e.g. {name}:=\"['/a']\".") from None
+
+    def publish(self, item: Any) -> None:
+        self.pubs[item.topic].publish(item.data)
+
+    def play(self) -> None:
+        try:
+            self.player.run()
+        except ExoError as exc:
+            self.failure = str(exc)
+        except Exception as exc:  # noqa: BLE001 - reported, and the process exits 1
+            self.failure, self.status = f"playback failed: {exc!r}", 1
+            self.get_logger().error(f"playback failed:\n{traceback.format_exc().rstrip()}")
+        finally:
+            self.finished.trigger()
+
+    def on_finished(self) -> None:  # playback ended: leave spin, run_node then stops the node (on_exit)
+        if self.player.done and self.executor is not None:
+            self.executor.shutdown(timeout_sec=0)
+
+    def on_control(self, name: str, action: Any, request: Trigger.Request, response: Trigger.Response) -> Any:
+        result = action()
+        paused = self.player.paused
+        state = "done" if self.player.done else "paused" if paused else "playing"
+        if name == "play_next":
+            response.success = result is not None
+            response.message = f"{result.output} at {result.time_ns}" if result else f"none ({state})"
+        else:  # pause/resume: success if the state changed; is_paused: success = paused
+            response.success = paused if name == "is_paused" else bool(result) or name == "toggle_paused"
+            response.message = state
+        return response
+
+    def on_parameters(self, params: list) -> None:
+        for p in params:
+            if p.name == "rate":
+                self.player.set_rate(float(p.value))
+
+    def publish_clock(self) -> None:
+        self.clock_pub.publish(ClockMsg(clock=Time(nanoseconds=self.player.bag_time()).to_msg()))
+
+    def show_progress(self, end: str = "") -> None:
+        line = progress_line(self.player, self.window.start_ns, self.bag.info.end_ns)
+        sys.stderr.write("\r\x1b[K" + line + end)
+        sys.stderr.flush()
+
+    def on_exit(self, reason: str) -> None:
+        self.player.stop()
+        self.thread.join(JOIN_TIMEOUT)
+        if self.progress:
+            self.show_progress("\n")
+        stats = self.player.stats()
+        self.get_logger().info(f"{self.player.published} messages published; {stats.format()}")
+        if self.cfg.stats_file:
+            p = self.player
+            doc = {**vars(stats), "published": p.published, "passes": p.loop + 1, "reason": reason,
+                   "elapsed_s": (p.last_publish_ns - p.first_publish_ns) / 1e9}
+            with open(self.cfg.stats_file, "w", encoding="utf-8") as f:
+                json.dump(doc, f)
+
+
+def main(args: list[str] | None = None) -> int:
+    nodes: list[Replay] = []
+
+    def make() -> Replay:
+        nodes.append(Replay())
+        return nodes[-1]
+
+    status = run_node(make, args)
+    if status == 0 and nodes and nodes[0].failure:
+        print(f"{sys.argv[0] if args is None else args[0]}: error: {nodes[0].failure}", file=sys.stderr)
+        return nodes[0].status
+    return status
+
+
+if __name__ == "__main__":
+    sys.exit(main())
