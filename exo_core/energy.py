@@ -56,11 +56,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .brake import Leg
+from .brake import Brake, BrakeConfig, FootSample, Inputs, Leg, initial_state
+from .brake import step as brake_step
 from .config import check, param
 from .double_support import joint_energy
+from .lockstep import LockstepPlant, PlantRunConfig
 from .model import Array
-from .plant import AppliedDS
+from .plant import AppliedDS, Plant, PlantEvent, PlantSample, StepRecord
+from .references import by_name
 
 #: Joint names of the named layouts (JointState, JointTrajectory): ``exo_nodes.walk_interface.JOINT_NAMES``.
 JOINT_NAMES = tuple(f"{leg.value}_{joint}" for leg in (Leg.LEFT, Leg.RIGHT)
@@ -146,14 +149,10 @@ class DoubleSupport:
     @classmethod
     def from_applied(cls, applied: AppliedDS, trailing: Leg) -> DoubleSupport:
         """The message for a plant's :class:`~exo_core.plant.AppliedDS` (``trailing``: the stance leg of the
-        step that ended, leg 1 of the touchdown labelling knee1, hip1, hip2, knee2, ankle1, ankle2)."""
-        landing = trailing.other
-        where = {f"{trailing.value}_knee": 0, f"{trailing.value}_hip": 1, f"{landing.value}_hip": 2,
-                 f"{landing.value}_knee": 3, f"{trailing.value}_ankle": 4, f"{landing.value}_ankle": 5}
-        order = [where[n] for n in JOINT_NAMES]
-
+        step that ended, leg 1 of the touchdown labelling)."""
         def named(v: Array) -> Array:
-            return np.asarray(v, float)[order]
+            values = by_name(np.asarray(v, float), trailing)
+            return np.array([values[n] for n in JOINT_NAMES], float)
 
         r = applied.rates
         return cls(applied.t_touchdown, applied.t_push_off - applied.t_touchdown,
@@ -414,3 +413,42 @@ def _trapezoid(t: Array, f: Array, a: float, b: float) -> float:
         t, f = np.concatenate([t, [b]]), np.concatenate([f, [f[-1]]])
     return float(np.sum(0.5 * (f[1:] + f[:-1]) * np.diff(t)))
 
+
+
+@dataclass
+class PublishedWalk:
+    """What a plant node publishes during a closed-loop walk, in publication order: one
+    :class:`~exo_core.plant.PlantSample` per tick (``exo/joint_states``), then the
+    :class:`DoubleSupport` of each step completed in that tick (``exo/double_support``); the plant's
+    events and step records (the reference energies)."""
+
+    feed: list[PlantSample | DoubleSupport]
+    events: list[PlantEvent]
+    steps: list[StepRecord]
+    fallen: str | None
+
+
+def published_walk(plant: Plant, brakes: BrakeConfig, steps: int) -> PublishedWalk:
+    """Walk ``plant`` for ``steps`` steps under the brake logic answering each sample at once (the loop of
+    :func:`exo_core.closed_loop.simulate`, ticked as the plant node ticks it: :mod:`exo_core.lockstep`)."""
+    sim = LockstepPlant(plant, PlantRunConfig(steps=steps))
+    state = initial_state(0.0)
+    feed: list[PlantSample | DoubleSupport] = []
+    events: list[PlantEvent] = []
+
+    def publish(completed: list[StepRecord]) -> None:
+        nonlocal state
+        smp = plant.sample()
+        feed.append(smp)
+        feed.extend(DoubleSupport.from_applied(r.applied, r.stance) for r in completed if r.applied)
+        loads = tuple(FootSample(leg, plant.time, load=smp.ground[leg][1]) for leg in Leg)
+        state, commands, _ = brake_step(state, Inputs(plant.time, loads), brakes)
+        for leg in Leg:
+            sim.command(leg, commands.brake(leg) is Brake.LOCKED, 0.0)
+
+    publish([])
+    while sim.running:
+        tick = sim.tick(0.0)
+        events.extend(tick.events)
+        publish(tick.completed)
+    return PublishedWalk(feed, events, list(plant.steps), plant.fallen)

@@ -1,8 +1,8 @@
 """The online energy meter (exo_core.energy) against the closed loop without ROS (exo_core.closed_loop).
 
-The plant's samples at 1 kHz, as the plant node publishes them (the state at each feed of the loop,
-the pre-event state at an event's stamp), and one double-support message per step: the meter gets
-the loop's StepRecord energies back. W_minus and W_plus are exact (the same eqs. 34-38 on the same
+The plant's samples at 1 kHz, as the plant node publishes them (exo_core.energy.published_walk: the
+state after each tick, the pre-event state at an event's stamp), and one double-support message per
+step: the meter gets the loop's StepRecord energies back. W_minus and W_plus are exact (the same eqs. 34-38 on the same
 numbers); W_ss and W_wait carry the trapezoid error of 1 kHz samples against the plant's RK4
 quadrature: measured 2.5e-6 relative (exo) and 9.3e-6 (alone) for W_ss, 1e-6 relative for W_wait.
 """
@@ -19,8 +19,8 @@ import pytest
 from exo_core import brake as bk
 from exo_core.closed_loop import LoopConfig, simulate
 from exo_core.config import validate
-from exo_core.energy import JOINT_NAMES, DoubleSupport, EnergyMeter, MeterConfig, StepEnergy
-from exo_core.gait import GaitResult, GaitSolver, GaitSpec
+from exo_core.energy import JOINT_NAMES, DoubleSupport, EnergyMeter, MeterConfig, StepEnergy, published_walk
+from exo_core.gait import GaitSolver, GaitSpec
 from exo_core.model import Case
 from exo_core.params import ModelParams
 from exo_core.plant import Plant, PlantEventKind, PlantSample, StepRecord
@@ -33,56 +33,33 @@ _WALKS: dict[Case, Walk] = {}
 
 @dataclasses.dataclass
 class Walk:
-    """A closed-loop walk: the samples and messages in publication order, and the plant's records."""
+    """A published closed-loop walk (feed: ("js", PlantSample) | ("ds", DoubleSupport) | ("start", ...)) and
+    closed_loop.simulate's records for the same walk."""
 
-    plan: GaitResult
-    feed: list[tuple[str, object]]  # ("js", PlantSample) | ("ds", DoubleSupport) | ("start", DoubleSupport)
+    feed: list[tuple[str, object]]
     steps: list[StepRecord]
-    start: StepRecord | None
-    reference: list[StepRecord]  # closed_loop.simulate's
+    reference: list[StepRecord]
 
 
 def walk(case: Case) -> Walk:
-    """closed_loop.simulate's loop, recording what a plant node publishes at each feed."""
+    """published_walk, with a double support "from rest" for the start from standing (which a plant may
+    publish: the meter then starts the first step at its push-off)."""
     if case in _WALKS:
         return _WALKS[case]
     solver = GaitSolver(ModelParams(), case)
     plan = solver.solve(SPEC)
-    plant = Plant(solver, plan)
-    state = bk.initial_state(0.0)
+    w = published_walk(Plant(solver, plan), BRAKES, STEPS)
+    assert w.fallen is None
+    start = next(e.time for e in w.events if e.kind is PlantEventKind.START)
+    push = next((e.time for e in w.events if e.kind is PlantEventKind.PUSH_OFF), start)  # alone: no wait
+    rest = np.zeros(6)
     feed: list[tuple[str, object]] = []
-    dt = 1e-3
-    published: set[int] = set()
-    start_time = math.nan
-
-    def sample() -> None:
-        nonlocal state
-        smp = plant.sample()
-        feed.append(("js", smp))
-        for rec in plant.steps:  # a step is published once its double support is complete
-            if rec.index not in published and not (rec is plant.steps[-1] and plant.awaiting_release):
-                assert rec.applied is not None
-                feed.append(("ds", DoubleSupport.from_applied(rec.applied, rec.stance)))
-                published.add(rec.index)
-        samples = tuple(bk.FootSample(leg, plant.time, load=smp.ground[leg][1]) for leg in bk.Leg)
-        state, cmd, _ = bk.step(state, bk.Inputs(plant.time, samples), BRAKES)
-        for leg in bk.Leg:
-            plant.command_brake(leg, cmd.brake(leg) is bk.Brake.LOCKED)
-
-    sample()
-    while plant.fallen is None and (len(plant.steps) < STEPS or plant.awaiting_release
-                                    or plant.touchdown_pending):
-        for e in plant.advance(dt):
-            if e.kind is PlantEventKind.START:
-                start_time = e.time
-            elif e.kind is PlantEventKind.PUSH_OFF and not plant.steps:  # the start from standing
-                rest = np.zeros(6)
-                wait = e.time - start_time
-                feed.append(("start", DoubleSupport(start_time, wait, (rest,) * 5, rest, rest)))
-        sample()
-    assert plant.fallen is None
+    for item in w.feed:
+        feed.append(("js", item) if isinstance(item, PlantSample) else ("ds", item))
+        if isinstance(item, PlantSample) and abs(item.time - push) < 1e-12:
+            feed.append(("start", DoubleSupport(start, push - start, (rest,) * 5, rest, rest)))
     ref = simulate(solver, plan, brake_config=BRAKES, config=LoopConfig(steps=STEPS))
-    _WALKS[case] = Walk(plan, feed, list(plant.steps), plant.start, ref.steps)
+    _WALKS[case] = Walk(feed, w.steps, ref.steps)
     return _WALKS[case]
 
 
@@ -106,7 +83,7 @@ def run(meter: EnergyMeter, feed: list[tuple[str, object]], with_start: bool = T
 @pytest.mark.parametrize("case", [Case.EXO, Case.ALONE], ids=lambda c: c.value)
 def test_meter_reproduces_the_closed_loop_energies(case: Case) -> None:
     w = walk(case)
-    for mine, ref in zip(w.steps, w.reference, strict=True):  # the recording loop is simulate()'s loop
+    for mine, ref in zip(w.steps, w.reference, strict=True):  # the published walk is simulate()'s walk
         assert (mine.W_ss, mine.W_ds, mine.t_end) == (ref.W_ss, ref.W_ds, ref.t_end)
     meter = EnergyMeter()
     got = run(meter, w.feed)
