@@ -11,7 +11,8 @@ The energy monitor owns one (parameter ``bag``). What it does:
   keep-last :data:`DEPTH`. A publisher that joins later with a weaker profile (best effort on a
   reliable subscription, volatile on a transient-local one) would not match: the subscription is then
   made again with the weaker profile. The bag's ``offered_qos_profiles`` of a topic are the publishers'
-  profiles when its first message arrives (``exo_core.bag.qos_yaml``).
+  profiles when the topic is added to the bag, at subscription (``exo_core.bag.qos_yaml``), so a topic
+  without messages is in the bag too, as with rosbag2.
 * **taps**: topics the node also reads (the monitor's joint states and double supports) are subscribed
   at once with the node's own QoS, and each message is handed, deserialized, to the node's callback: one
   subscription per topic, one copy on the wire.
@@ -101,7 +102,7 @@ class _Topic:
     qos: QoSProfile
     subscription: Subscription
     tap: Tap | None = None
-    declared: bool = False  # add_topic done (at the first message)
+    declared: bool = False  # the bag's channel exists (add_topic: once a publisher is known)
     received: int = 0
 
 
@@ -141,6 +142,8 @@ class Recorder:
                 continue  # no publisher yet: nothing to match
             topic = self.topics.get(name)
             if topic is not None:
+                if not topic.declared:
+                    self._declare(topic, offered)
                 required = adapted_qos(offered)
                 if topic.tap is None and _weaker(required, topic.qos):
                     self.node.destroy_subscription(topic.subscription)
@@ -156,6 +159,20 @@ class Recorder:
                 self._skip(name, f"type {types[0]} is not installed here ({exc})")
                 continue
             self._subscribe(name, types[0], msg_type, adapted_qos(offered), None)
+            self._declare(self.topics[name], offered)
+
+    def _declare(self, topic: _Topic, offered: list[QoSProfile]) -> None:
+        """The bag's channel of ``topic``, with the publishers' offered profiles."""
+        try:
+            self.writer.add_topic(topic.name, topic.type, qos_yaml([offered_profile(q) for q in offered]))
+            topic.declared = True
+        except BagError as exc:
+            self._error(topic.name, exc)
+
+    def _error(self, name: str, exc: BagError) -> None:
+        self.errors += 1
+        if self.errors == 1:
+            self.node.get_logger().error(f"recording {name}: {exc}")
 
     def _skip(self, name: str, why: str) -> None:
         self.skipped[name] = why
@@ -174,20 +191,15 @@ class Recorder:
         topic = self.topics[name]
         topic.received += 1
         if not self.closed:
+            if not topic.declared:
+                self._declare(topic, [i.qos_profile for i in self.node.get_publishers_info_by_topic(name)])
+            recv = int(info.get("received_timestamp") or 0)
+            src = int(info.get("source_timestamp") or recv)
+            seq = int(info.get("publication_sequence_number") or 0) % 2**32
             try:
-                if not topic.declared:
-                    infos = self.node.get_publishers_info_by_topic(name)
-                    self.writer.add_topic(name, topic.type, qos_yaml([offered_profile(i.qos_profile)
-                                                                      for i in infos]))
-                    topic.declared = True
-                recv = int(info.get("received_timestamp") or 0)
-                src = int(info.get("source_timestamp") or recv)
-                seq = int(info.get("publication_sequence_number") or 0) % 2**32
                 self.writer.write(name, data, recv, src, sequence=seq)
             except BagError as exc:
-                self.errors += 1
-                if self.errors == 1:
-                    self.node.get_logger().error(f"recording {name}: {exc}")
+                self._error(name, exc)
         if topic.tap is not None:
             topic.tap.callback(deserialize_message(data, topic.tap.msg_type))
 
