@@ -47,6 +47,10 @@ NODES: tuple[NodeEntry, ...] = (
     NodeEntry("brake_logic", "brake_logic", "knee-brake state machine: foot contact in, brake commands out"),
     NodeEntry("energy_monitor", "energy_monitor", "the human's energy per step from the published data; "
               "records every topic to a rosbag2 MCAP bag"),
+    NodeEntry("planner", "planner", "solves the gait; latched joint references and double-support plan, "
+              "re-planned by parameter"),
+    NodeEntry("plant", "plant", "the simulated walker: /clock, joint states, foot wrenches, markers; "
+              "obeys the knee brakes"),
     NodeEntry("replay", "replay", "publishes a bag's messages with their recorded timing and QoS "
               "(as ros2 bag play)"),
 )

@@ -1,0 +1,197 @@
+"""plant: the simulated walker in simulated time, the clock of the graph (contract: msgs_doc/plant.md).
+
+Solves its own plan from the gait parameters (the planner's, so both agree) and walks it with
+:class:`exo_core.lockstep.LockstepPlant`: per tick of ``1 / contact_rate`` simulated seconds it
+publishes ``/clock``, the foot wrenches, the joint states (markers at ~30 Hz), and on ``/diagnostics``
+the plant's events and each completed step. Brake commands come in latched and act at once (the
+plant's engagement delay aside); the loop waits for the brake logic where its answer decides the walk
+(a touchdown's lock, the trailing knee's release; see exo_core.lockstep). Ticks run on a steady-clock
+timer, paced at ``real_time_factor``. With the exoskeleton the walk starts once the brake logic is there
+(its latched commands received, the wrench topics subscribed) and ``paused`` is false. The planner's
+``exo/reference`` gives (L, T): a different one is re-solved here, warm-started, and walked from the next
+step (re-solving stops simulated time meanwhile); its difference from this solution is logged. After a
+fall or the last of ``steps`` the plant stops integrating and republishes the last state once a second.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import fields, replace
+from functools import partial
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import WrenchStamped
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool
+from trajectory_msgs.msg import JointTrajectory
+from visualization_msgs.msg import MarkerArray
+
+from exo_core.brake import Leg
+from exo_core.errors import ExoError
+from exo_core.lockstep import LockstepPlant, Pacer, PlantRunConfig, Tick
+from exo_core.planning import GaitPlanner, GaitRequest, plan_summary
+from exo_core.plant import Plant, PlantConfig, PlantSample
+from exo_core.references import ds_points, reference_difference, reference_samples, spec_from_reference
+from exo_nodes import brake_interface as bi
+from exo_nodes import walk_interface as wi
+from exo_nodes import walk_msgs as m
+from exo_nodes._lifecycle import run_node
+from exo_nodes.parameters import config_from_node, declare_config
+
+TABLES = (GaitRequest, PlantConfig, PlantRunConfig)
+NAMES = {f.name for table in TABLES for f in fields(table)}
+RUNTIME = ("paused", "real_time_factor")  # the parameters that may change while the plant runs
+FIXED = "{} is read at start-up: restart the plant to change it (its gait follows exo/reference)."
+BATCH = 0.02  # s of wall time: longest run of ticks in one callback
+
+
+class PlantNode(Node):
+    def __init__(self) -> None:
+        super().__init__("plant")
+        m.allow_max(self, "real_time_factor")
+        for table in TABLES:
+            declare_config(self, table, validate_changes=False)
+        self.request, config = config_from_node(self, GaitRequest), config_from_node(self, PlantConfig)
+        self.run = config_from_node(self, PlantRunConfig)
+        self.planner = GaitPlanner()
+        solver, self.plan = self.planner.solve(self.request, config.friction)
+        self.sim = LockstepPlant(Plant(solver, self.plan, config), self.run)
+        self.pacer, self.status = Pacer(self.run.real_time_factor), self.get_fully_qualified_name()[1:]
+        self.started, self.walk_wall, self.last_wall = False, 0.0, time.monotonic()
+        pub = self.create_publisher
+        self.clock = pub(ClockMsg, wi.CLOCK_TOPIC, wi.CLOCK_QOS)
+        self.joints = pub(JointState, wi.JOINT_STATES_TOPIC, wi.STREAM_QOS)
+        self.wrenches = {leg: pub(WrenchStamped, bi.wrench_topic(leg), wi.STREAM_QOS) for leg in Leg}
+        self.markers = pub(MarkerArray, wi.MARKERS_TOPIC, wi.STREAM_QOS)
+        self.ds = pub(JointTrajectory, wi.DS_APPLIED_TOPIC, wi.EVENT_QOS)
+        self.diagnostics = pub(DiagnosticArray, bi.DIAGNOSTICS_TOPIC, bi.DIAGNOSTICS_QOS)
+        for leg in Leg:
+            self.create_subscription(Bool, bi.brake_topic(leg), partial(self.on_brake, leg), bi.LATCHED_QOS)
+        self.create_subscription(JointTrajectory, wi.REFERENCE_TOPIC, self.on_reference, wi.LATCHED_QOS)
+        self.add_on_set_parameters_callback(self.on_set)
+        self.add_post_set_parameters_callback(self.on_changed)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(0.001, self.on_timer, clock=steady)
+        self.create_timer(1.0, self.on_summary, clock=steady)
+        self.publish_state(markers=True)
+        self.get_logger().info(plan_summary(self.plan) + ("; waits for the brake logic" * self.request.exo))
+
+    def on_brake(self, leg: Leg, msg: Bool) -> None:
+        if self.request.exo and self.sim.command(leg, msg.data, time.monotonic()):
+            self.pacer.restart(time.monotonic(), self.sim.plant.time)
+            self.on_timer()
+
+    def on_reference(self, msg: JointTrajectory) -> None:
+        ref = m.reference_of(msg)
+        spec = spec_from_reference(ref, self.sim.plant.biped.leg_length)
+        if spec != self.plan.spec:
+            try:
+                self.request = replace(self.request, step_length=spec.step_length,
+                                       step_duration=spec.step_duration, trunk_angle=spec.trunk_angle)
+                _, self.plan = self.planner.solve(self.request, self.sim.plant.config.friction)
+            except ExoError as exc:
+                self.get_logger().error(f"the planner's reference cannot be walked here: {exc}")
+                return
+            self.sim.plant.set_plan(self.plan)
+            self.get_logger().info(f"from the next step: {plan_summary(self.plan)}")
+        dp, dv = reference_difference(reference_samples(self.plan), ref)
+        self.get_logger().info(f"the planner's reference differs from this plant's plan by {dp:.2e} rad, "
+                               f"{dv:.2e} rad/s at most")
+
+    def on_set(self, params: list[Parameter]) -> SetParametersResult:
+        fixed = [p.name for p in params if p.name in NAMES and p.name not in RUNTIME]
+        if fixed:
+            return SetParametersResult(successful=False, reason=FIXED.format(fixed[0]))
+        try:
+            m.proposed(self, PlantRunConfig, params)
+        except ExoError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def on_changed(self, params: list[Parameter]) -> None:
+        self.run = config_from_node(self, PlantRunConfig)
+        self.pacer = Pacer(self.run.real_time_factor)
+        self.pacer.restart(time.monotonic(), self.sim.plant.time)
+
+    def ready(self) -> bool:
+        if not self.started and not self.run.paused and (not self.request.exo or (
+                None not in self.sim.commands.values()
+                and all(p.get_subscription_count() for p in self.wrenches.values()))):
+            self.started = True
+            self.pacer.restart(time.monotonic(), self.sim.plant.time)
+            self.get_logger().info("walking")
+        return self.started and not self.run.paused and self.sim.running
+
+    def on_timer(self) -> None:
+        now = time.monotonic()
+        expired = self.sim.expire(now)
+        if expired is not None and expired.why == "touchdown":
+            self.get_logger().warning(f"no {expired.leg.value} knee lock within {expired.timeout:g} s of the "
+                                      "touchdown: the impact uses the brakes in force")
+        if not self.ready():
+            self.last_wall = now
+            return
+        end = now + BATCH
+        sim = self.sim
+        while sim.wait is None and sim.running and now < end and self.pacer.due(now, sim.plant.time):
+            self.publish_tick(sim.tick(now))
+            now = time.monotonic()
+        self.walk_wall, self.last_wall = self.walk_wall + now - self.last_wall, now
+
+    def publish_tick(self, tick: Tick) -> None:
+        sample = self.publish_state(tick.markers)
+        for r in tick.completed:
+            assert r.applied is not None
+            self.ds.publish(m.ds_msg(ds_points(r.applied, r.stance), m.sim_time(r.applied.t_touchdown)))
+        statuses = [m.event_status(self.status, e) for e in tick.events]
+        statuses += [m.step_status(self.status, r) for r in tick.completed]
+        if tick.ended:
+            statuses.append(self.summary())
+            self.get_logger().info(statuses[-1].message)
+        if statuses:
+            self.diagnostics.publish(m.diagnostics(sample.time, statuses))
+
+    def publish_state(self, markers: bool) -> PlantSample:
+        sample = self.sim.plant.sample()
+        self.clock.publish(m.clock_msg(sample.time))
+        for leg, pub in self.wrenches.items():
+            pub.publish(m.wrench_msg(sample, leg))
+        self.joints.publish(m.joint_state_msg(sample))
+        if markers:
+            self.markers.publish(m.markers_msg(sample))
+        return sample
+
+    def summary(self) -> DiagnosticStatus:
+        p, st = self.sim.plant, self.sim.stats
+        rtf = p.time / self.walk_wall if self.walk_wall > 0 else 0.0
+        state = (f"fell: {p.fallen}" if p.fallen else f"walked {len(p.steps)} steps" if self.sim.finished
+                 else "walking" if self.started else "waiting to start")
+        level = DiagnosticStatus.ERROR if p.fallen else DiagnosticStatus.OK
+        values = {"time": p.time, "steps": len(p.steps), "real_time_factor": rtf,
+                  "wall_walking": self.walk_wall, "wall_waiting": st.waited, "fallen": p.fallen or ""}
+        for what, table in (("answered", st.answered), ("timeouts", st.timeouts), ("slowest", st.slowest)):
+            values.update({f"{what}.{k}": v for k, v in table.items()})
+        text = f"{state} at t = {p.time:.3f} s (real-time factor {rtf:.2f})"
+        return m.summary_status(self.status, level, text, values)
+
+    def on_summary(self) -> None:
+        if not self.sim.running:
+            self.publish_state(markers=True)
+        self.diagnostics.publish(m.diagnostics(self.sim.plant.time, [self.summary()]))
+
+    def on_exit(self, reason: str) -> None:
+        self.diagnostics.publish(m.diagnostics(self.sim.plant.time, [self.summary()]))
+
+
+def main(args: list[str] | None = None) -> int:
+    return run_node(PlantNode, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,178 @@
+"""Messages of the walking graph (planner, plant) from and to ``exo_core`` values; see walk_interface.py.
+
+Also the two parameter helpers the planner and plant share (:func:`proposed`, :func:`allow_max`).
+
+Times: simulated seconds (the plant's clock) become ``builtin_interfaces`` times in whole nanoseconds.
+Joint vectors follow :data:`~exo_nodes.walk_interface.JOINT_NAMES`. Diagnostics statuses are named
+``"<node>: event"`` (one plant event: touchdown, impact, knee lock/release, brake impulse, push-off,
+fall), ``"<node>: step"`` (a completed step and its energies; values are ``repr`` floats, exact) and
+``"<node>: summary"`` (progress, real-time factor, lockstep waits).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Iterable, Mapping
+from typing import Any, TypeVar
+
+import numpy as np
+from builtin_interfaces.msg import Duration, Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Point, WrenchStamped
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import ColorRGBA, Header
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from visualization_msgs.msg import Marker, MarkerArray
+
+from exo_core.brake import Leg
+from exo_core.docs import leaves
+from exo_core.plant import PlantEvent, PlantEventKind, PlantSample, StepRecord
+from exo_core.references import DSPoint, ReferenceSamples, stick_segments
+from exo_nodes.brake_interface import stamp_ns, time_msg
+from exo_nodes.parameters import build_config, config_from_node, to_config_value
+from exo_nodes.walk_interface import JOINT_NAMES
+
+T = TypeVar("T")
+HARDWARE_ID = "exo_simulated_plant"
+WORLD_FRAME = "world"
+_COLORS = {"left": ColorRGBA(r=0.2, g=0.4, b=1.0, a=1.0), "right": ColorRGBA(r=1.0, g=0.3, b=0.2, a=1.0),
+           "trunk": ColorRGBA(r=0.8, g=0.8, b=0.8, a=1.0), "floor": ColorRGBA(r=0.4, g=0.4, b=0.4, a=1.0)}
+
+
+def sim_time(t: float) -> Time:
+    """Simulated seconds as a ROS time (whole nanoseconds)."""
+    return time_msg(round(t * 1e9))
+
+
+def duration(t: float) -> Duration:
+    """Seconds as a ROS duration (whole nanoseconds; NaN as 0)."""
+    ns = 0 if t != t else round(t * 1e9)
+    return Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def seconds(d: Duration | Time) -> float:
+    """A duration or time in seconds."""
+    return stamp_ns(d) * 1e-9
+
+
+def _vector(values: Mapping[str, Any]) -> list[float]:
+    return [float(values[name]) for name in JOINT_NAMES]
+
+
+def reference_msg(ref: ReferenceSamples, stamp: Time) -> JointTrajectory:
+    """``exo/reference``: positions and velocities of the six joints along the single support."""
+    points = [JointTrajectoryPoint(positions=_vector({k: v[i] for k, v in ref.positions.items()}),
+                                   velocities=_vector({k: v[i] for k, v in ref.velocities.items()}),
+                                   time_from_start=duration(float(t))) for i, t in enumerate(ref.t)]
+    return JointTrajectory(header=Header(stamp=stamp), joint_names=list(JOINT_NAMES), points=points)
+
+
+def reference_of(msg: JointTrajectory) -> ReferenceSamples:
+    """The samples of an ``exo/reference`` message."""
+    t = np.array([seconds(p.time_from_start) for p in msg.points])
+    pos = np.array([list(p.positions) for p in msg.points]).reshape(len(t), -1)
+    vel = np.array([list(p.velocities) for p in msg.points]).reshape(len(t), -1)
+    names = list(msg.joint_names)
+    return ReferenceSamples(t, {n: pos[:, i] for i, n in enumerate(names)},
+                            {n: vel[:, i] for i, n in enumerate(names)})
+
+
+def ds_msg(points: Iterable[DSPoint], stamp: Time) -> JointTrajectory:
+    """``exo/double_support_plan`` / ``exo/double_support`` (DS_POINTS layout): rates as velocities,
+    the human's impulses as effort, the wait as time_from_start; stamp = the touchdown."""
+    out = [JointTrajectoryPoint(velocities=_vector(p.rates), effort=_vector(p.impulses),
+                                time_from_start=duration(p.time_from_start)) for p in points]
+    return JointTrajectory(header=Header(stamp=stamp), joint_names=list(JOINT_NAMES), points=out)
+
+
+def joint_state_msg(s: PlantSample) -> JointState:
+    """``exo/joint_states``: angles, rates and torques (brake torques on locked knees, stance ankle)."""
+    return JointState(header=Header(stamp=sim_time(s.time)), name=list(JOINT_NAMES),
+                      position=_vector(s.theta), velocity=_vector(s.theta_dot), effort=_vector(s.effort))
+
+
+def wrench_msg(s: PlantSample, leg: Leg) -> WrenchStamped:
+    """``exo/<leg>/foot_wrench``: force.z the vertical ground force (load), force.x the horizontal, N."""
+    msg = WrenchStamped(header=Header(stamp=sim_time(s.time), frame_id=f"{leg.value}_foot"))
+    fx, fy = s.ground[leg]
+    msg.wrench.force.x, msg.wrench.force.z = float(fx), float(fy)
+    return msg
+
+
+def clock_msg(t: float) -> Clock:
+    """``/clock`` at simulated time ``t``."""
+    return Clock(clock=sim_time(t))
+
+
+def markers_msg(s: PlantSample) -> MarkerArray:
+    """``exo/markers``: the stick figure (LINE_LIST in ``world``, x forward, z up) and the floor."""
+    m = Marker(header=Header(stamp=sim_time(s.time), frame_id=WORLD_FRAME), ns="stick_figure", id=0,
+               type=Marker.LINE_LIST, action=Marker.ADD)
+    m.pose.orientation.w = 1.0
+    m.scale.x = 0.02
+    m.color = _COLORS["trunk"]
+    x0 = s.points["hip"][0]
+    segments = [*stick_segments(s), ("floor", (x0 - 1.0, 0.0), (x0 + 1.0, 0.0))]
+    for part, a, b in segments:
+        m.points += [Point(x=float(a[0]), z=float(a[1])), Point(x=float(b[0]), z=float(b[1]))]
+        m.colors += [_COLORS[part], _COLORS[part]]
+    return MarkerArray(markers=[m])
+
+
+def _values(pairs: Mapping[str, Any]) -> list[KeyValue]:
+    return [KeyValue(key=k, value=v if isinstance(v, str) else repr(float(v)) if isinstance(v, float | int)
+                     and not isinstance(v, bool) else str(v)) for k, v in pairs.items()]
+
+
+_LEVEL = {PlantEventKind.FALL: DiagnosticStatus.ERROR, PlantEventKind.BRAKE_IMPULSE: DiagnosticStatus.WARN}
+
+
+def event_status(node: str, e: PlantEvent) -> DiagnosticStatus:
+    """One plant event; level ERROR for a fall, WARN for a brake impulse, else OK."""
+    return DiagnosticStatus(level=_LEVEL.get(e.kind, DiagnosticStatus.OK), name=f"{node}: event",
+                            message=e.message, hardware_id=HARDWARE_ID,
+                            values=_values({"kind": e.kind.value, "leg": e.leg.value if e.leg else "none",
+                                            "time": e.time}))
+
+
+def step_status(node: str, r: StepRecord) -> DiagnosticStatus:
+    """A completed step: its energies (J) and times (s), exact."""
+    a = r.applied
+    values = {"step": r.index + 1, "stance": r.stance.value, "W_ss": r.W_ss, "W_ds": r.W_ds, "W": r.W,
+              "t_start": r.t_start, "t_end": r.t_end, "t_push_off": a.t_push_off if a else r.t_end,
+              "step_length": r.step_length, "drift": r.drift, "brake_loss": r.brake_loss,
+              "ds_status": r.ds_status.value}
+    return DiagnosticStatus(level=DiagnosticStatus.OK, name=f"{node}: step", hardware_id=HARDWARE_ID,
+                            message=f"step {r.index + 1} on the {r.stance.value} foot: W_ss {r.W_ss:.2f} J, "
+                                    f"W_ds {r.W_ds:.2f} J, W {r.W:.2f} J", values=_values(values))
+
+
+def summary_status(node: str, level: bytes, message: str, values: Mapping[str, Any]) -> DiagnosticStatus:
+    """The plant's summary (progress, real-time factor, waits)."""
+    return DiagnosticStatus(level=level, name=f"{node}: summary", message=message, hardware_id=HARDWARE_ID,
+                            values=_values(values))
+
+
+def diagnostics(t: float, statuses: list[DiagnosticStatus]) -> DiagnosticArray:
+    """A ``/diagnostics`` array stamped at simulated time ``t``."""
+    return DiagnosticArray(header=Header(stamp=sim_time(t)), status=statuses)
+
+
+def proposed(node: Node, config_cls: type[T], params: Iterable[Parameter]) -> T:
+    """The node's ``config_cls`` table (declared with ``declare_config``) with the proposed values applied;
+    ParameterError with the core's sentence if they make it invalid."""
+    by_name = {leaf.name: leaf for leaf in leaves(config_cls)}
+    changes = {p.name: to_config_value(by_name[p.name], p.value) for p in params if p.name in by_name}
+    current = config_from_node(node, config_cls)
+    values = {f.name: getattr(current, f.name) for f in dataclasses.fields(current)}  # type: ignore[arg-type]
+    return build_config(config_cls, {**values, **changes})
+
+
+def allow_max(node: Node, name: str) -> None:
+    """Read a start-up value ``max`` of the double parameter ``name`` as 0 (as fast as possible)."""
+    overrides: dict[str, Parameter] | None = getattr(node, "_parameter_overrides", None)
+    if overrides is not None and name in overrides and overrides[name].value == "max":
+        overrides[name] = Parameter(name, value=0.0)
