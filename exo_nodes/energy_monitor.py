@@ -28,7 +28,7 @@ from exo_nodes import brake_interface as bi
 from exo_nodes import walk_interface as wi
 from exo_nodes._lifecycle import run_node
 from exo_nodes.parameters import config_from_node, declare_config
-from exo_nodes.recorder import Recorder, Tap
+from exo_nodes.recorder import Recorder, Tap, deeper
 
 HARDWARE_ID = "exo_energy_monitor"
 
@@ -77,10 +77,11 @@ class EnergyMonitor(Node):
         if cfg.bag:
             self.recorder = Recorder(self, cfg.bag, chunk_size=cfg.chunk_size, flush_period=cfg.flush_period,
                                      discovery_period=cfg.discovery_period, taps=taps)
+            self.inputs = [self.recorder.topics[self.resolve_topic_name(t)].subscription for t in taps]
             self.get_logger().info(f"recording every topic into {self.recorder.path}")
         else:
-            for topic, tap in taps.items():
-                self.create_subscription(tap.msg_type, topic, tap.callback, tap.qos)
+            self.inputs = [self.create_subscription(tap.msg_type, topic, tap.callback, deeper(tap.qos))
+                           for topic, tap in taps.items()]
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(cfg.summary_period, self.publish_summary, clock=steady)
 
@@ -109,6 +110,7 @@ class EnergyMonitor(Node):
     def summary(self) -> DiagnosticStatus:
         c = self.meter.counts
         values = [(k, str(v)) for k, v in c.items()]
+        values += [(f"publishers.{sub.topic_name}", str(sub.get_publisher_count())) for sub in self.inputs]
         text = f"{c.steps} steps, {c.missed} missed messages/steps"
         rec = self.recorder
         if rec is not None:

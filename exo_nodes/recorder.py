@@ -14,8 +14,8 @@ The energy monitor owns one (parameter ``bag``). What it does:
   profiles when the topic is added to the bag, at subscription (``exo_core.bag.qos_yaml``), so a topic
   without messages is in the bag too, as with rosbag2.
 * **taps**: topics the node also reads (the monitor's joint states and double supports) are subscribed
-  at once with the node's own QoS, and each message is handed, deserialized, to the node's callback: one
-  subscription per topic, one copy on the wire.
+  at once with the node's own QoS (made :data:`DEPTH` deep), and each message is handed, deserialized,
+  to the node's callback: one subscription per topic, one copy on the wire.
 * **times**: log time = the middleware's receive time, publish time = the source timestamp (both wall
   clock ns, as ``ros2 bag record`` without ``--use-sim-time``); the sequence is the publication's sequence
   number. Simulated time is in the messages' headers and on ``/clock``, which is recorded like any topic.
@@ -44,7 +44,8 @@ from rclpy.subscription import Subscription
 
 from exo_core.bag import INFINITE, BagError, BagWriter, QosProfile, QosTime, qos_yaml
 
-DEPTH = 1000  # keep-last depth of every recording subscription (~1 s of a 1 kHz stream)
+DEPTH = 1000  # keep-last depth of every recording subscription (~1 s of a 1 kHz stream; measured: with
+# depth 100, a 1 kHz stream lost samples while the recorder subscribed to the graph's 16 topics)
 _INFINITE_NS = 2**63 - 1
 
 
@@ -87,6 +88,13 @@ def adapted_qos(offered: list[QoSProfile]) -> QoSProfile:
                       durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
 
 
+def deeper(qos: QoSProfile) -> QoSProfile:
+    """``qos`` with at least :data:`DEPTH` of keep-last history: a recorder (or a monitor) that is busy for
+    a moment (creating subscriptions for new topics) must not lose samples of a 1 kHz stream."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=max(DEPTH, qos.depth),
+                      reliability=qos.reliability, durability=qos.durability)
+
+
 def _weaker(required: QoSProfile, current: QoSProfile) -> bool:
     return ((required.reliability == ReliabilityPolicy.BEST_EFFORT
              and current.reliability == ReliabilityPolicy.RELIABLE)
@@ -119,9 +127,8 @@ class Recorder:
         self.errors = 0  # messages the writer refused (logged once)
         self.closed = False
         for name, tap in (taps or {}).items():
-            full = node.resolve_topic_name(name)
-            type_name = _type_name(tap.msg_type)
-            self._subscribe(full, type_name, tap.msg_type, tap.qos, tap)
+            self._subscribe(node.resolve_topic_name(name), _type_name(tap.msg_type), tap.msg_type,
+                            deeper(tap.qos), tap)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.timer = node.create_timer(discovery_period, self.discover, clock=steady)
         self.discover()
