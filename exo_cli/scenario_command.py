@@ -41,6 +41,8 @@ def add_scenario_parser(sub: Any) -> None:
                         "exo_nodes.brake_logic; e.g. 'ros2 run exo_nodes brake_logic')")
     r.add_argument("--namespace", default="", metavar="NS", help="run the node and the topics under NS")
     r.add_argument("--log-dir", type=Path, metavar="DIR", help="node logs here (default: a temp directory)")
+    r.add_argument("--allowance", type=float, default=0.005, metavar="S",
+                   help="added to every expectation's `within` for DDS both ways, s (default 0.005)")
     r.add_argument("--json", action="store_true", help="print one JSON object")
     r.set_defaults(func=cmd_scenario_run)
     p.set_defaults(func=lambda args: p.error("name an action: run"))
@@ -88,13 +90,15 @@ def cmd_scenario_run(args: argparse.Namespace) -> int:
             print(result.report(), flush=True)
 
     results = runner.run_dds(scenarios, node_cmd or runner.DEFAULT_NODE_CMD, args.log_dir, args.namespace,
-                             progress)
-    latencies = [x for r in results for x in r.event_latencies]
+                             args.allowance, progress)
+    commands = [x for r in results for x in r.command_latencies]
+    events = [x for r in results for x in r.event_latencies]
     passed = sum(r.passed for r in results)
     if args.json:
         print(json.dumps({"passed": passed == len(results), "scenarios": [r.as_json() for r in results],
-                          "event_latency_ms": runner.latency_stats(latencies)}, indent=2))
+                          "command_latency_ms": runner.latency_stats(commands),
+                          "event_latency_ms": runner.latency_stats(events)}, indent=2))
     else:
-        print(f"{passed}/{len(results)} scenarios passed over DDS; per event (message to node output): "
-              f"{runner.latency_text(latencies)}")
+        print(f"{passed}/{len(results)} scenarios passed over DDS; latency from the triggering message: "
+              f"brake commands {runner.latency_text(commands)}; events {runner.latency_text(events)}")
     return 0 if passed == len(results) else 1

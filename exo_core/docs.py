@@ -16,8 +16,10 @@ from __future__ import annotations
 import dataclasses
 import types
 import typing
+from collections.abc import Callable
 from dataclasses import dataclass
 from enum import Enum
+from pathlib import Path
 from typing import Any
 
 from .config import ParamSpec
@@ -126,3 +128,67 @@ def parameter_table_markdown(config_cls: Any, prefix: str = "") -> str:
                  leaf.range_text(with_unit=False), leaf.spec.doc]
         rows.append("| " + " | ".join(_cell(c) for c in cells) + " |")
     return "\n".join(rows) + "\n"
+
+
+# --- generated blocks of msgs_doc/ ---------------------------------------------------------------------
+
+BEGIN_MARK = "<!-- BEGIN GENERATED {name}: python -m exo_core.docs --write (do not edit) -->"
+END_MARK = "<!-- END GENERATED {name} -->"
+
+
+def _brake_parameters() -> str:
+    from .brake import BrakeConfig
+
+    return parameter_table_markdown(BrakeConfig)
+
+
+#: msgs_doc file -> generated block name -> what it holds.
+GENERATED: dict[str, dict[str, Callable[[], str]]] = {
+    "brake_logic.md": {"parameters": _brake_parameters},
+}
+
+
+def splice(text: str, name: str, content: str) -> str:
+    """``text`` with the block between the markers of ``name`` replaced by ``content``.
+
+    Raises ValueError when the markers are missing (or out of order).
+    """
+    begin, end = BEGIN_MARK.format(name=name), END_MARK.format(name=name)
+    i, j = text.find(begin), text.find(end)
+    if i < 0 or j < i:
+        raise ValueError(f"no block {name!r} ({begin} ... {end})")
+    return text[:i + len(begin)] + "\n" + content + text[j:]
+
+
+def regenerate(doc_dir: str | Path, write: bool = False) -> list[str]:
+    """The ``msgs_doc`` files in ``doc_dir`` with out-of-date generated blocks (rewritten if ``write``)."""
+    stale = []
+    for filename, blocks in GENERATED.items():
+        path = Path(doc_dir) / filename
+        text = path.read_text(encoding="utf-8")
+        new = text
+        for name, make in blocks.items():
+            new = splice(new, name, make())
+        if new != text:
+            stale.append(str(path))
+            if write:
+                path.write_text(new, encoding="utf-8")
+    return stale
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m exo_core.docs [--write] [DIR]``: check (or rewrite) the generated blocks of msgs_doc/."""
+    import argparse
+
+    p = argparse.ArgumentParser(prog="python -m exo_core.docs", description=main.__doc__)
+    p.add_argument("--write", action="store_true", help="rewrite the out-of-date files")
+    p.add_argument("dir", nargs="?", default=str(Path(__file__).resolve().parents[1] / "msgs_doc"))
+    args = p.parse_args(argv)
+    stale = regenerate(args.dir, args.write)
+    for path in stale:
+        print(f"{'rewrote' if args.write else 'out of date'}: {path}")
+    return 1 if stale and not args.write else 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

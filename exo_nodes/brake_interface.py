@@ -15,7 +15,7 @@ exact to the nanosecond for days of running.
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
 from builtin_interfaces.msg import Time
@@ -30,6 +30,7 @@ PHASE_TOPIC = "exo/brake_state"
 DIAGNOSTICS_TOPIC = "/diagnostics"
 HARDWARE_ID = "exo_knee_brakes"
 EVENT, SUMMARY = "event", "summary"  # the two kinds of status, after "<node>: " in DiagnosticStatus.name
+PUBLISHERS = "publishers."  # summary keys: publishers.<input topic> = publishers matched
 
 # Contact input: best effort matches publishers of either reliability (a reliable subscription would get
 # nothing from a best-effort sensor driver), and a lost sample is better than a late retransmitted one:
@@ -133,9 +134,10 @@ def events_array(node: str, stamp: Time, events: Iterable[Event], state: BrakeSt
     return DiagnosticArray(header=Header(stamp=stamp), status=[event_status(node, e, state) for e in events])
 
 
-def summary_array(node: str, stamp: Time, lifecycle: str, state: BrakeState | None,
-                  commands: Commands) -> DiagnosticArray:
-    """The periodic summary: lifecycle state, phase and commands, active faults, fault counters.
+def summary_array(node: str, stamp: Time, lifecycle: str, state: BrakeState | None, commands: Commands,
+                  inputs: Mapping[str, int]) -> DiagnosticArray:
+    """The summary: lifecycle state, phase and commands, active faults, fault counters, and the number of
+    publishers matched per input topic (``inputs``: ``publishers./exo/left/foot_wrench`` etc.).
 
     Level OK when active outside the fail-safe; WARN when locked by the lifecycle (not active) or by a
     restart only; ERROR when any other fault keeps the knees locked.
@@ -152,6 +154,7 @@ def summary_array(node: str, stamp: Time, lifecycle: str, state: BrakeState | No
         values = _state_values(commands, state.counts.items()) + [
             KeyValue(key="active_faults", value=", ".join(faults)),
             KeyValue(key="rejected_samples", value=str(state.rejected))]
+    values += [KeyValue(key=f"{PUBLISHERS}{topic}", value=str(n)) for topic, n in inputs.items()]
     status = DiagnosticStatus(level=level, name=f"{node}: {SUMMARY}", message=text, hardware_id=HARDWARE_ID,
                               values=[KeyValue(key="lifecycle", value=lifecycle), *values])
     return DiagnosticArray(header=Header(stamp=stamp), status=[status])
@@ -160,6 +163,14 @@ def summary_array(node: str, stamp: Time, lifecycle: str, state: BrakeState | No
 def status_values(status: DiagnosticStatus) -> dict[str, str]:
     """The key/value pairs of a status as a dict."""
     return {kv.key: kv.value for kv in status.values}
+
+
+def matched_inputs(status: DiagnosticStatus, node: str) -> dict[str, int] | None:
+    """Publishers matched per input topic, from a :func:`summary_array` status of ``node`` (else None)."""
+    if status.name != f"{node}: {SUMMARY}":
+        return None
+    values = status_values(status)
+    return {k.removeprefix(PUBLISHERS): int(v) for k, v in values.items() if k.startswith(PUBLISHERS)}
 
 
 def event_of(status: DiagnosticStatus, node: str, time: float) -> Event | None:

@@ -15,6 +15,7 @@ from functools import partial
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 from std_msgs.msg import Bool, String
 
@@ -51,11 +52,10 @@ class BrakeLogic(ExoLifecycleNode):
         except ParameterError as exc:
             self.get_logger().error(f"configure: {exc}")
             return TransitionCallbackReturn.FAILURE
-        sub = self.create_subscription
-        self.inputs = [sub(WrenchStamped, bi.wrench_topic(leg), partial(self.on_wrench, leg), bi.CONTACT_QOS)
-                       for leg in Leg]
-        self.inputs += [sub(Bool, bi.contact_topic(leg), partial(self.on_contact, leg), bi.CONTACT_QOS)
-                        for leg in Leg]
+        matched = SubscriptionEventCallbacks(matched=lambda _: self.publish_summary())  # publisher came/went
+        sub = partial(self.create_subscription, qos_profile=bi.CONTACT_QOS, event_callbacks=matched)
+        self.inputs = [sub(WrenchStamped, bi.wrench_topic(leg), partial(self.on_wrench, leg)) for leg in Leg]
+        self.inputs += [sub(Bool, bi.contact_topic(leg), partial(self.on_contact, leg)) for leg in Leg]
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -129,9 +129,10 @@ class BrakeLogic(ExoLifecycleNode):
         self.inputs = []
 
     def publish_summary(self, lifecycle: str | None = None) -> None:
+        inputs = {sub.topic_name: sub.get_publisher_count() for sub in self.inputs}
         self.diagnostics.publish(bi.summary_array(self.status_name, self.get_clock().now().to_msg(),
                                                   lifecycle or self.lifecycle_state, self.state,
-                                                  self.sent or core.SAFE_COMMANDS))
+                                                  self.sent or core.SAFE_COMMANDS, inputs))
 
 
 def main(args: list[str] | None = None) -> int:

@@ -27,6 +27,7 @@ DDS and pure event sequences aligned by kind, leg and fault).
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 import math
 import os
@@ -74,6 +75,7 @@ DEFAULT_NODE_CMD = (sys.executable, "-m", "exo_nodes.brake_logic")
 READY_TIMEOUT = 20.0  # s: process start-up (~1 s) + discovery (0.3-2.7 s measured) with a wide margin
 STOP_TIMEOUT = 5.0  # s: a node must exit this long after SIGINT/SIGTERM
 TAIL = 0.05  # s: how long outputs are still recorded after the scenario's end
+DEFAULT_ALLOWANCE = 0.005  # s: added to every `within` for DDS both ways (see the module docstring)
 
 
 class RunnerError(ExoError):
@@ -215,6 +217,7 @@ class BrakeLink:
         with self._lock:
             self.latest: dict[str, Any] = {}
             self.received = {"left": 0, "right": 0, "phase": 0}
+            self.node_inputs: dict[str, int] = {}  # the node's own count of publishers per input topic
             if timeline:
                 self.records: list[tuple[float, int, str | None, Any, tuple[Event, ...]]] = []
 
@@ -250,6 +253,9 @@ class BrakeLink:
         self._record(info, "phase", Phase(msg.data))
 
     def _on_diagnostics(self, msg: DiagnosticArray, info: dict[str, Any]) -> None:
+        for status in msg.status:
+            if (inputs := bi.matched_inputs(status, self.status_name)) is not None:
+                self.node_inputs = inputs
         self._record(info, None, None, tuple(msg.status))
 
     def commands(self) -> Commands | None:
@@ -268,13 +274,14 @@ class BrakeLink:
             self.wrench[sample.leg].publish(bi.wrench_msg(sample.load, stamp, f"{sample.leg.value}_foot"))
 
     def matched(self) -> bool:
-        """Every contact publisher has the node's subscription, every output its publisher (this node's
-        /diagnostics publisher included)."""
+        """Every contact publisher has the node's subscription, every output its publisher, and the node
+        says (in its /diagnostics summary, sent when an input matches) that it has our publishers: a
+        writer can see its reader some time before the reader sees the writer, and a best-effort reader
+        drops what comes before."""
         pubs = [*self.wrench.values(), *self.contact.values()]
-        diag = [i for i in self.node.get_publishers_info_by_topic(bi.DIAGNOSTICS_TOPIC)
-                if i.node_name == NODE_NAME and i.node_namespace == (self.namespace or "/")]
-        return (all(p.get_subscription_count() > 0 for p in pubs) and bool(diag)
-                and all(s.get_publisher_count() > 0 for s in self.outputs))
+        return (all(p.get_subscription_count() > 0 for p in pubs)
+                and all(s.get_publisher_count() > 0 for s in self.outputs)
+                and all(self.node_inputs.get(p.topic_name, 0) > 0 for p in pubs))
 
     def unmatched(self) -> bool:
         """No node is left on the contact topics (the previous process is gone from the graph)."""
@@ -315,7 +322,9 @@ class DdsResult:
     verdicts: tuple[Verdict, ...]
     observations: tuple[Observation, ...]
     pure: ScenarioResult
-    event_latencies: tuple[float, ...]  # s, per event of the run matched to the pure run's
+    command_latencies: tuple[float, ...]  # s, per brake command change matched to the pure run's
+    event_latencies: tuple[float, ...]  # s, per /diagnostics event matched to the pure run's
+    allowance: float  # s added to every `within` over DDS
     exits: tuple[tuple[str, int | None, bool], ...]  # (signal, exit status, both knees locked after it)
     problems: list[str] = field(default_factory=list)  # what failed besides the expectations
 
@@ -326,7 +335,9 @@ class DdsResult:
     def report(self) -> str:
         ok = sum(v.dds.passed for v in self.verdicts)
         lines = [f"{'PASS' if self.passed else 'FAIL'} {self.scenario.name}: {ok}/{len(self.verdicts)} "
-                 f"expectations over DDS, {latency_text(self.event_latencies)} ({self.scenario.source})"]
+                 f"expectations over DDS (within + {self.allowance * 1e3:g} ms) ({self.scenario.source})",
+                 f"  from the triggering message: brake commands {latency_text(self.command_latencies)}; "
+                 f"events {latency_text(self.event_latencies)}"]
         for v in self.verdicts:
             r = v.dds
             lat = "" if r.latency is None else f" [{r.latency * 1e3:.1f} ms after t" + (
@@ -345,6 +356,8 @@ class DdsResult:
                         for v in self.verdicts]
         return {"name": self.scenario.name, "source": self.scenario.source, "passed": self.passed,
                 "expectations": expectations,
+                "allowance_ms": self.allowance * 1e3,
+                "command_latency_ms": latency_stats(self.command_latencies),
                 "event_latency_ms": latency_stats(self.event_latencies),
                 "exits": [{"signal": s, "status": rc, "locked": locked} for s, rc, locked in self.exits],
                 "problems": self.problems}
@@ -367,13 +380,8 @@ def latency_stats(values: Sequence[float]) -> dict[str, Any]:
 def latency_text(values: Sequence[float]) -> str:
     s = latency_stats(values)
     if not s["n"]:
-        return "no events"
-    return (f"{s['n']} events, latency median {s['median']:.2f} ms, p99 {s['p99']:.2f} ms, "
-            f"max {s['max']:.2f} ms")
-
-
-def _event_key(e: Event) -> tuple[Any, ...]:
-    return (e.kind, e.leg, e.fault)
+        return "none"
+    return f"n {s['n']}, median {s['median']:.2f} ms, p99 {s['p99']:.2f} ms, max {s['max']:.2f} ms"
 
 
 def _trigger_time(pub_times: dict[float, float], t: float) -> float:
@@ -381,17 +389,31 @@ def _trigger_time(pub_times: dict[float, float], t: float) -> float:
     return pub_times.get(t, t)
 
 
-def event_latencies(dds: Sequence[Observation], pure: ScenarioResult,
-                    pub_times: dict[float, float]) -> list[float]:
-    """Per event of the DDS run, aligned with the pure run's by kind/leg/fault: arrival - trigger."""
-    a = [e for o in pure.observations for e in o.events]
-    b = [e for o in dds for e in o.events]
-    out = []
-    matcher = difflib.SequenceMatcher(a=list(map(_event_key, a)), b=list(map(_event_key, b)), autojunk=False)
-    for block in matcher.get_matching_blocks():
-        for i in range(block.size):
-            out.append(b[block.b + i].time - _trigger_time(pub_times, a[block.a + i].time))
+Keyed = list[tuple[float, tuple[Any, ...]]]  # (time, what) of a timeline's events or brake changes
+
+
+def _events(observations: Sequence[Observation]) -> Keyed:
+    return [(e.time, (e.kind, e.leg, e.fault)) for o in observations for e in o.events]
+
+
+def _brake_changes(observations: Sequence[Observation], initial: Commands) -> Keyed:
+    out: Keyed = []
+    prev = initial
+    for o in observations:
+        out += [(o.t, (leg, o.commands.brake(leg))) for leg in Leg
+                if o.commands.brake(leg) is not prev.brake(leg)]
+        prev = o.commands
     return out
+
+
+def aligned_latencies(pure: Keyed, dds: Keyed, pub_times: dict[float, float],
+                      restarts: set[float]) -> list[float]:
+    """Pair the DDS items with the pure run's (same sequence of what, by difflib) and give, per pair, the
+    DDS time minus when the pure item's triggering message went out (restarts' outputs left out)."""
+    matcher = difflib.SequenceMatcher(a=[k for _, k in pure], b=[k for _, k in dds], autojunk=False)
+    return [dds[block.b + i][0] - _trigger_time(pub_times, pure[block.a + i][0])
+            for block in matcher.get_matching_blocks() for i in range(block.size)
+            if pure[block.a + i][0] not in restarts]
 
 
 def _transport(dds: ExpectationResult, pure: ExpectationResult, pure_run: ScenarioResult,
@@ -409,8 +431,10 @@ def _transport(dds: ExpectationResult, pure: ExpectationResult, pure_run: Scenar
 class ScenarioRun:
     """One scenario against one node process at a time (see the module docstring)."""
 
-    def __init__(self, link: BrakeLink, scenario: Scenario, node_cmd: Sequence[str], log_dir: Path) -> None:
+    def __init__(self, link: BrakeLink, scenario: Scenario, node_cmd: Sequence[str], log_dir: Path,
+                 allowance: float = 0.0) -> None:
         self.link, self.scenario, self.node_cmd, self.log_dir = link, scenario, list(node_cmd), log_dir
+        self.allowance = allowance
         self.parameters = node_parameters(dict(scenario.overrides))
         self.exits: list[tuple[str, int | None, bool]] = []
         self.problems: list[str] = []
@@ -473,6 +497,7 @@ class ScenarioRun:
     def run(self) -> DdsResult:
         link, clock, s = self.link, self.link.clock, self.scenario
         pure = run_scenario(s)
+        end = s.end  # a property that expands the scenario: once
         pub_times: dict[float, float] = {}  # scheduled t -> when its first message went out
         restarts: set[float] = set()
         proc = self.start(autostart=True)
@@ -481,7 +506,7 @@ class ScenarioRun:
             link.recording = True
             clock.run_from(0.0)
             for x in expand(s):
-                if x.t > s.end + EPS:
+                if x.t > end + EPS:
                     break
                 clock.sleep_until(x.t)
                 if isinstance(x, Message):
@@ -490,22 +515,27 @@ class ScenarioRun:
                 else:
                     proc = self.restart(proc, x.t)
                     restarts.add(x.t)
-            clock.sleep_until(s.end + TAIL)
+            clock.sleep_until(end + TAIL)
         finally:
             link.recording = False
             clock.stop()
             if proc.popen.poll() is None:
                 self.stop(proc, signal.SIGINT)
         observations = link.timeline(initial)
-        results = check_expectations(s.expectations, observations, initial)
+        widened = [e if e.count is not None else dataclasses.replace(e, within=e.within + self.allowance)
+                   for e in s.expectations]
+        results = check_expectations(widened, observations, initial)
         verdicts = tuple(Verdict(d, p, _transport(d, p, pure, pub_times, restarts))
                          for d, p in zip(results, pure.results, strict=True))
-        latencies = tuple(event_latencies(observations, pure, pub_times))
-        return DdsResult(s, verdicts, observations, pure, latencies, tuple(self.exits), self.problems)
+        commands = aligned_latencies(_brake_changes(pure.observations, SAFE_COMMANDS),
+                                     _brake_changes(observations, initial), pub_times, restarts)
+        events = aligned_latencies(_events(pure.observations), _events(observations), pub_times, restarts)
+        return DdsResult(s, verdicts, observations, pure, tuple(commands), tuple(events), self.allowance,
+                         tuple(self.exits), self.problems)
 
 
 def run_dds(scenarios: Sequence[Scenario], node_cmd: Sequence[str] = DEFAULT_NODE_CMD,
-            log_dir: Path | None = None, namespace: str = "",
+            log_dir: Path | None = None, namespace: str = "", allowance: float = DEFAULT_ALLOWANCE,
             progress: Callable[[DdsResult], None] | None = None) -> list[DdsResult]:
     """Run each scenario against a fresh node process (in order); logs in ``log_dir`` (default: temp dir)."""
     if log_dir is None:
@@ -516,7 +546,7 @@ def run_dds(scenarios: Sequence[Scenario], node_cmd: Sequence[str] = DEFAULT_NOD
     results = []
     try:
         for s in scenarios:
-            result = ScenarioRun(link, s, node_cmd, log_dir).run()
+            result = ScenarioRun(link, s, node_cmd, log_dir, allowance).run()
             results.append(result)
             if progress is not None:
                 progress(result)
