@@ -11,6 +11,7 @@ import math
 import sys
 from typing import Any, NoReturn
 
+from exo_cli.launch_command import add_launch_parser
 from exo_cli.run_command import add_run_parser
 from exo_cli.scenario_command import add_scenario_parser
 from exo_cli.simulate_command import add_simulate_parser
@@ -195,6 +196,7 @@ def build_parser() -> Parser:
     s.set_defaults(func=cmd_solve)
     add_study_parsers(sub)
     add_run_parser(sub)
+    add_launch_parser(sub)
     add_simulate_parser(sub)
     add_scenario_parser(sub)
     return parser

@@ -192,7 +192,7 @@ class Recorder:
     def _raw_subscription(self, name: str, msg_type: Any, qos: QoSProfile) -> Subscription:
         def on_message(data: bytes, info: dict[str, Any]) -> None:
             self._on_message(name, data, info)
-        return self.node.create_subscription(msg_type, name, on_message, qos, raw=True)
+        return self.node.create_subscription(msg_type, name, on_message, qos, raw=True)  # type: ignore[arg-type]
 
     def _on_message(self, name: str, data: bytes, info: dict[str, Any]) -> None:
         topic = self.topics[name]

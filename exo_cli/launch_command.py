@@ -1,0 +1,523 @@
+"""``exo launch``: the walking graph as separate processes over DDS, N steps, clean shutdown, energies.
+
+Starts ``energy_monitor`` (recording with ``--bag DIR``), ``planner``, ``brake_logic`` (with the exoskeleton
+only) and ``plant`` (paused) as ``python -m exo_nodes.<module> --ros-args ...``, every node with
+``use_sim_time`` on the plant's ``/clock``, in a ROS domain of its own (``ROS_DOMAIN_ID`` if set, else one of
+201-232 picked from the pid and held by a lock file) with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``.
+Once the monitor's inputs have matched the plant's publishers (its ``/diagnostics`` summary says so) and
+this command's own subscriptions have matched, the plant is unpaused (``paused:=false`` over its parameter
+service): nothing of the walk is published before the monitor and the recorder listen. Then it waits for
+N steps on ``exo/energy`` (wall-clock deadline ``--timeout``), stops the plant, the brake logic and the
+planner (SIGINT, then SIGTERM, then SIGKILL), then the monitor, so the bag holds everything, and prints the
+energy of each step as the monitor measured it next to the plant's own account (``/diagnostics`` step
+statuses) and the economy against the other walker.
+
+The other walker (the biped alone, or with ``--no-exo`` the exoskeleton) is computed with
+``exo_core.closed_loop.simulate``, not launched: the same plant and brake logic, deterministic, in a few
+seconds, where a second graph would double the run time; the graph itself is checked against that
+closed loop by the tests. Brake logic: debounce 2 ms, the setting of the simulated contacts (noise-free
+loads at 1 kHz). With the brake logic's 20 ms default the walker falls: the trailing knee is released only
+after its foot has been seen unloaded for the debounce, the human waits on both braked knees and cannot
+push off (``tests/core/test_plant.py::test_closed_loop_release_delay_costs_the_human``). Even at 2 ms the
+late release costs the human ~40 % more than the paper's instantaneous timing (the plan's W).
+
+Exit status: 0 the walk completed; 1 the walker fell (the reason is printed), a node failed, or the
+deadline passed; 2 bad input (options, the parameter file, an existing bag, a gait that cannot be solved).
+"""
+
+from __future__ import annotations
+
+import argparse
+import fcntl
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import IO, Any
+
+import yaml
+
+from exo_core.brake import BrakeConfig
+from exo_core.closed_loop import LoopConfig, simulate
+from exo_core.docs import leaves
+from exo_core.errors import ExoError
+from exo_core.lockstep import PlantRunConfig
+from exo_core.planning import GaitPlanner, GaitRequest
+from exo_core.plant import PlantConfig
+from exo_nodes.parameters import build_config, to_config_value
+
+DEBOUNCE = 0.002  # s: the brake logic's debounce for the simulated contacts (module docstring)
+DOMAINS = range(201, 233)  # outside the tests' 100-200; Fast DDS accepts up to 232
+STOP_TIMEOUT = 5.0  # s after SIGINT before SIGTERM, and after SIGTERM before SIGKILL
+READY_TIMEOUT = 30.0  # s of wall time for the nodes to start and match
+_domain_lock: IO[str] | None = None
+
+
+def add_launch_parser(sub: Any) -> None:
+    """Register ``exo launch`` on the ``exo`` subparsers object."""
+    p = sub.add_parser("launch", help="run the walking graph (planner, plant, brake logic, energy monitor) "
+                       "over DDS for N steps", description=__doc__,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--steps", type=int, default=10, help="steps to walk (default 10)")
+    p.add_argument("--no-exo", action="store_true", help="the biped alone (no brake logic)")
+    p.add_argument("--bag", metavar="DIR", help="record every topic into this bag directory (must not exist)")
+    p.add_argument("--brake-delay", type=float, default=None, metavar="S",
+                   help="the plant's brake engagement delay, s (default: the plant's, 0)")
+    p.add_argument("--params", metavar="FILE",
+                   help="ROS parameter file (ros__parameters YAML) for every node")
+    p.add_argument("--real-time-factor", default="1", metavar="X",
+                   help="simulated seconds per wall second, or 'max' (default 1)")
+    p.add_argument("--timeout", type=float, default=None, metavar="S",
+                   help="wall-clock deadline for the walk, s (default 30 + 3 s per step)")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
+    p.set_defaults(func=cmd_launch)
+
+
+class LaunchInputError(ExoError):
+    """Bad input to ``exo launch`` (exit status 2)."""
+
+
+# ------------------------------------------------------------------------------------------- inputs
+
+
+@dataclass(frozen=True)
+class Options:
+    """``exo launch``'s options, checked."""
+
+    steps: int
+    exo: bool
+    bag: Path | None
+    brake_delay: float | None
+    params: Path | None
+    real_time_factor: str
+    timeout: float
+    json: bool
+
+
+def options_of(args: argparse.Namespace) -> Options:
+    """Check the options (LaunchInputError with one sentence)."""
+    if not 1 <= args.steps <= 100000:
+        raise LaunchInputError(f"--steps must be in [1, 100000], got {args.steps}.")
+    delay = args.brake_delay
+    if delay is not None and not (math.isfinite(delay) and 0.0 <= delay <= 0.5):
+        raise LaunchInputError(f"--brake-delay must be in [0, 0.5] s, got {args.brake_delay}.")
+    rtf = str(args.real_time_factor)
+    if rtf != "max":
+        try:
+            x = float(rtf)
+        except ValueError:
+            x = math.nan
+        if not (math.isfinite(x) and 0.0 < x <= 1000.0):
+            raise LaunchInputError(f"--real-time-factor must be in (0, 1000] or 'max', got {rtf!r}.")
+    bag = Path(args.bag) if args.bag else None
+    if bag is not None and bag.exists() and (not bag.is_dir() or any(bag.iterdir())):
+        raise LaunchInputError(f"--bag {bag} already exists (bag directories are never overwritten).")
+    params = Path(args.params) if args.params else None
+    timeout = 30.0 + 3.0 * args.steps if args.timeout is None else args.timeout
+    if not (math.isfinite(timeout) and timeout > 0.0):
+        raise LaunchInputError(f"--timeout must be a positive number of seconds, got {args.timeout}.")
+    return Options(args.steps, not args.no_exo, bag, args.brake_delay, params, rtf, timeout, args.json)
+
+
+def node_parameters(path: Path | None, node: str) -> dict[str, Any]:
+    """The parameters a ``--params-file`` gives ``node`` (``/**`` sections, then the node's own)."""
+    if path is None:
+        return {}
+    try:
+        doc = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (OSError, yaml.YAMLError) as exc:
+        raise LaunchInputError(f"--params {path} cannot be read as YAML: {exc}".rstrip(".") + ".") from None
+    if not isinstance(doc, dict):
+        raise LaunchInputError(f"--params {path} is not a mapping of node names to ros__parameters.")
+    out: dict[str, Any] = {}
+    for key in ("/**", "**", node, f"/{node}"):
+        section = doc.get(key)
+        if section is None:
+            continue
+        values = section.get("ros__parameters") if isinstance(section, dict) else None
+        if not isinstance(values, dict):
+            raise LaunchInputError(f"--params {path}: section {key!r} has no ros__parameters mapping.")
+        out.update(values)
+    return out
+
+
+def config_of(config_cls: type, values: dict[str, Any]) -> Any:
+    """A config table from parameter values (unknown names ignored; LaunchInputError when invalid)."""
+    by_name = {leaf.name: leaf for leaf in leaves(config_cls)}
+    try:
+        return build_config(config_cls, {k: to_config_value(by_name[k], v) for k, v in values.items()
+                                         if k in by_name})
+    except ExoError as exc:
+        raise LaunchInputError(f"--params: {exc}") from None
+
+
+def node_commands(opts: Options) -> dict[str, list[str]]:
+    """Each node's command line, in start order (the monitor first: it must hear the whole walk).
+
+    Later ROS arguments win (rcl): the defaults a ``--params`` file may change come before it (the brake
+    logic's debounce, the monitor's summary period), the launch's own settings after it (``use_sim_time``,
+    ``exo``, ``steps``, ``paused``, the real-time factor, ``--brake-delay``, ``--bag``, ``autostart``).
+    """
+    def ros(defaults: list[str], own: list[str]) -> list[str]:
+        file = ["--params-file", str(opts.params)] if opts.params is not None else []
+        first = [a for d in defaults for a in ("-p", d)]
+        last = [a for o in ["use_sim_time:=true", *own] for a in ("-p", o)]
+        return ["--ros-args", *first, *file, *last]
+
+    exo = f"exo:={str(opts.exo).lower()}"
+    plant = [exo, f"steps:={opts.steps}", "paused:=true", f"real_time_factor:={opts.real_time_factor}"]
+    if opts.brake_delay is not None:
+        plant.append(f"brake_delay:={opts.brake_delay!r}")
+    bag = [f"bag:={opts.bag.resolve()}"] if opts.bag else []
+    nodes = {"energy_monitor": ros(["summary_period:=0.25"], bag), "planner": ros([], [exo])}
+    if opts.exo:
+        nodes["brake_logic"] = ros([f"debounce:={DEBOUNCE!r}"], ["autostart:=true"])
+    nodes["plant"] = ros([], plant)
+    return {name: [sys.executable, "-m", f"exo_nodes.{name}", *args] for name, args in nodes.items()}
+
+
+def pick_domain() -> int:
+    """``ROS_DOMAIN_ID`` if set, else a free one of :data:`DOMAINS` (held by a lock file while we run)."""
+    global _domain_lock
+    if os.environ.get("ROS_DOMAIN_ID"):
+        return int(os.environ["ROS_DOMAIN_ID"])
+    order = [DOMAINS[(os.getpid() + i) % len(DOMAINS)] for i in range(len(DOMAINS))]
+    for d in order:
+        f = open(Path(tempfile.gettempdir()) / f"exo-launch-domain-{d}.lock", "w")  # noqa: SIM115
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            f.close()
+            continue
+        _domain_lock = f
+        return d
+    return order[0]
+
+
+# ------------------------------------------------------------------------------------------ watching
+
+
+@dataclass
+class Seen:
+    """What this command heard from the graph (filled by the watcher's callbacks)."""
+
+    energies: list[dict[str, float]] = field(default_factory=list)
+    plant_steps: dict[int, dict[str, str]] = field(default_factory=dict)  # step number -> values
+    monitor: dict[str, str] = field(default_factory=dict)  # the monitor's latest summary values
+    monitor_message: str = ""
+    fall: str | None = None
+    plant_summary: str = ""
+
+
+class Watcher:
+    """An rclpy context of this process: ``exo/energy`` and ``/diagnostics`` in, the plant's unpause out."""
+
+    def __init__(self) -> None:
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+        from rclpy.signals import SignalHandlerOptions
+        from std_msgs.msg import Float64MultiArray
+
+        from exo_nodes import brake_interface as bi
+        from exo_nodes import walk_interface as wi
+
+        self.seen = Seen()
+        self.lock = threading.Lock()
+        self.context = Context()
+        rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
+        self.node = Node("exo_launch", context=self.context)
+        self.energy = self.node.create_subscription(Float64MultiArray, wi.ENERGY_TOPIC, self.on_energy,
+                                                    wi.EVENT_QOS)
+        self.node.create_subscription(DiagnosticArray, bi.DIAGNOSTICS_TOPIC, self.on_diagnostics,
+                                      bi.DIAGNOSTICS_QOS)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.thread = threading.Thread(target=self._spin, name="exo-launch-spin", daemon=True)
+        self.thread.start()
+
+    def _spin(self) -> None:
+        from rclpy.executors import ExternalShutdownException
+
+        try:
+            self.executor.spin()
+        except ExternalShutdownException:
+            pass
+
+    def on_energy(self, msg: Any) -> None:
+        from exo_nodes.energy_monitor import energy_of
+
+        with self.lock:
+            self.seen.energies.append(energy_of(msg))
+
+    def on_diagnostics(self, msg: Any) -> None:
+        from exo_nodes.brake_interface import status_values
+
+        with self.lock:
+            s = self.seen
+            for status in msg.status:
+                who, _, kind = status.name.partition(": ")
+                values = status_values(status)
+                if who.endswith("energy_monitor") and kind == "summary":
+                    s.monitor, s.monitor_message = values, status.message
+                elif who.endswith("plant"):
+                    if kind == "step":
+                        s.plant_steps[int(float(values["step"]))] = values
+                    elif kind == "event" and values.get("kind") == "fall" and s.fall is None:
+                        s.fall = status.message
+                    elif kind == "summary":
+                        s.plant_summary = status.message
+                        if values.get("fallen") and s.fall is None:
+                            s.fall = values["fallen"]
+
+    def inputs_matched(self) -> bool:
+        """The monitor hears the plant (joint states, double supports) and we hear the monitor."""
+        with self.lock:
+            m = self.seen.monitor
+            heard = all(int(m.get(f"publishers./exo/{t}", "0")) >= 1
+                        for t in ("joint_states", "double_support"))
+        return heard and self.energy.get_publisher_count() >= 1
+
+    def unpause(self, node: str = "/plant", timeout: float = 10.0) -> str | None:
+        """``paused:=false`` on ``node``; None on success, else why not."""
+        from rcl_interfaces.srv import SetParameters
+        from rclpy.parameter import Parameter
+
+        client = self.node.create_client(SetParameters, f"{node}/set_parameters")
+        if not client.wait_for_service(timeout_sec=timeout):
+            return f"no parameter service {node}/set_parameters"
+        future = client.call_async(SetParameters.Request(parameters=[Parameter("paused", value=False)
+                                                                     .to_parameter_msg()]))
+        deadline = time.monotonic() + timeout
+        while not future.done() and time.monotonic() < deadline:
+            time.sleep(0.01)
+        if not future.done():
+            return f"{node} did not answer the unpause"
+        result = future.result().results[0]
+        return None if result.successful else f"{node} refused to start: {result.reason}"
+
+    def close(self) -> None:
+        import rclpy
+
+        self.executor.shutdown()
+        self.thread.join(5.0)
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+# ----------------------------------------------------------------------------------------- processes
+
+
+@dataclass
+class Proc:
+    name: str
+    popen: subprocess.Popen[bytes]
+    log: Path
+
+    def tail(self, lines: int = 12) -> str:
+        text = self.log.read_text(errors="replace") if self.log.exists() else ""
+        return "\n".join(text.strip().splitlines()[-lines:])
+
+
+def start(commands: dict[str, list[str]], env: dict[str, str], log_dir: Path) -> dict[str, Proc]:
+    procs = {}
+    for name, argv in commands.items():
+        log = log_dir / f"{name}.log"
+        with open(log, "wb") as f:
+            procs[name] = Proc(name, subprocess.Popen(argv, stdout=f, stderr=subprocess.STDOUT,
+                                                      stdin=subprocess.DEVNULL, env=env), log)
+    return procs
+
+
+def stop_all(procs: list[Proc]) -> list[str]:
+    """SIGINT to all at once, then SIGTERM, then SIGKILL to the stragglers; returns what went wrong."""
+    problems = []
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
+        alive = [p for p in procs if p.popen.poll() is None]
+        if not alive:
+            break
+        if sig is not signal.SIGINT:
+            previous = "SIGINT" if sig is signal.SIGTERM else "SIGTERM"
+            problems += [f"{p.name} ignored {previous}" for p in alive]
+        for p in alive:
+            p.popen.send_signal(sig)
+        deadline = time.monotonic() + STOP_TIMEOUT
+        for p in alive:
+            try:
+                p.popen.wait(max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                pass
+    for p in procs:
+        if p.popen.returncode not in (0, None):
+            problems.append(f"{p.name} exited with status {p.popen.returncode}")
+    return problems
+
+
+def wait_until(predicate: Callable[[], Any], deadline: float, procs: dict[str, Proc]) -> Any:
+    """Poll ``predicate`` until truthy (returned) or the deadline (None); RuntimeError if a node exits."""
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        for p in procs.values():
+            if p.popen.poll() is not None:
+                raise NodeExited(p)
+        time.sleep(0.02)
+    return None
+
+
+class NodeExited(RuntimeError):
+    def __init__(self, proc: Proc) -> None:
+        super().__init__(f"{proc.name} exited with status {proc.popen.returncode}")
+        self.proc = proc
+
+
+# ------------------------------------------------------------------------------------------- report
+
+
+def other_walker(opts: Options) -> tuple[str, float, float, str | None]:
+    """(case, mean W per step, planned W, fall) of the other walker from closed_loop.simulate."""
+    plant_values = node_parameters(opts.params, "plant")
+    request = replace(config_of(GaitRequest, plant_values), exo=not opts.exo)
+    plant_cfg = config_of(PlantConfig, plant_values)
+    if opts.brake_delay is not None:
+        plant_cfg = replace(plant_cfg, brake_delay=opts.brake_delay)
+    run = config_of(PlantRunConfig, plant_values)
+    brakes = replace(config_of(BrakeConfig, node_parameters(opts.params, "brake_logic")), debounce=DEBOUNCE)
+    solver, plan = GaitPlanner().solve(request, plant_cfg.friction)
+    duration = plant_cfg.stand_time + 3.0 * opts.steps * request.step_duration + 5.0
+    loop = LoopConfig(contact_rate=run.contact_rate, steps=opts.steps, duration=duration)
+    result = simulate(solver, plan, plant_cfg, brakes, loop)
+    return request.case.value, result.mean("W"), plan.W, result.fallen
+
+
+def cmd_launch(args: argparse.Namespace) -> int:
+    """``exo launch`` (module docstring)."""
+    opts = options_of(args)
+    for node in ("plant", "planner", "brake_logic", "energy_monitor"):
+        node_parameters(opts.params, node)  # a bad file is exit 2 before anything starts
+    request = config_of(GaitRequest, node_parameters(opts.params, "plant"))
+    domain = pick_domain()
+    os.environ["ROS_DOMAIN_ID"] = str(domain)
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    os.environ.pop("ROS_STATIC_PEERS", None)
+    os.environ.setdefault("HOME", tempfile.mkdtemp(prefix="exo-launch-home-"))
+    os.environ["PYTHONUNBUFFERED"] = "1"
+    log_dir = Path(tempfile.mkdtemp(prefix="exo-launch-"))
+    case = "exo" if opts.exo else "alone"
+    say = (lambda *a, **k: None) if opts.json else print
+    say(f"exo launch: {case}, {opts.steps} steps at L = {request.step_length:g} m, T = "
+        f"{request.step_duration:g} s, real-time factor {opts.real_time_factor}; ROS domain {domain}; "
+        f"node logs in {log_dir}")
+    if opts.exo:
+        say(f"brake logic debounce {DEBOUNCE:g} s (noise-free simulated contacts); with its 20 ms default "
+            "the walker falls: the trailing knee is freed too late to push off")
+    watcher = Watcher()
+    procs = start(node_commands(opts), dict(os.environ), log_dir)
+    order = [procs[n] for n in ("plant", "brake_logic", "planner") if n in procs]
+    outcome, why = "ok", ""
+    t0 = time.monotonic()
+    try:
+        try:
+            if not wait_until(watcher.inputs_matched, t0 + READY_TIMEOUT, procs):
+                raise TimeoutError(f"the nodes did not match within {READY_TIMEOUT:g} s")
+            time.sleep(0.5)  # the recorder's discovery of the remaining topics (one period = 0.25 s)
+            problem = watcher.unpause()
+            if problem:
+                raise TimeoutError(problem)
+            t_walk = time.monotonic()
+
+            def walked() -> bool:
+                with watcher.lock:
+                    return len(watcher.seen.energies) >= opts.steps or watcher.seen.fall is not None
+            if not wait_until(walked, t_walk + opts.timeout, procs):
+                outcome, why = "timeout", f"no {opts.steps} steps within {opts.timeout:g} s of wall time"
+            elif watcher.seen.fall is not None:
+                outcome, why = "fell", watcher.seen.fall
+                time.sleep(0.5)  # the fall's last messages reach the recorder
+            wall = time.monotonic() - t_walk
+        except NodeExited as exc:
+            outcome, why = "node", f"{exc}:\n{exc.proc.tail()}"
+            wall = time.monotonic() - t0
+            if exc.proc.popen.returncode == 2:
+                outcome = "input"
+        except TimeoutError as exc:
+            outcome, why, wall = "node", str(exc), time.monotonic() - t0
+        problems = stop_all(order)
+        problems += stop_all([procs["energy_monitor"]])
+    except KeyboardInterrupt:
+        stop_all(order)
+        stop_all([procs["energy_monitor"]])
+        watcher.close()
+        print("exo launch: interrupted; the nodes were stopped", file=sys.stderr)
+        return 130
+    watcher.close()
+    return report(opts, watcher.seen, outcome, why, wall, problems, procs, log_dir)
+
+
+def report(opts: Options, seen: Seen, outcome: str, why: str, wall: float, problems: list[str],
+           procs: dict[str, Proc], log_dir: Path) -> int:
+    energies = seen.energies[:opts.steps]
+    rows = []
+    for e in energies:
+        n = int(e["step"])
+        plant = seen.plant_steps.get(n, {})
+        w_plant = float(plant["W"]) if "W" in plant else math.nan
+        rows.append({"step": n, "W_ss": e["W_ss"], "W_ds": e["W_ds"], "W": e["W"], "W_plant": w_plant,
+                     "relative_difference": (e["W"] - w_plant) / w_plant if w_plant else math.nan,
+                     "t_start": e["t_start"], "t_end": e["t_end"]})
+    mean = sum(r["W"] for r in rows) / len(rows) if rows else math.nan
+    other: tuple[str, float, float, str | None] | None = None
+    if rows and outcome == "ok":
+        other = other_walker(opts)
+    case = "exo" if opts.exo else "alone"
+    economy = math.nan
+    if other is not None:
+        w_exo, w_alone = (mean, other[1]) if opts.exo else (other[1], mean)
+        economy = (w_alone - w_exo) / w_alone
+    monitor = {k: v for k, v in seen.monitor.items() if not k.startswith("publishers.")}
+    if opts.json:
+        print(json.dumps({"case": case, "outcome": outcome, "reason": why or None, "steps": rows,
+                          "W_mean": _num(mean), "other": None if other is None else {
+                              "case": other[0], "W_mean": _num(other[1]), "W_planned": _num(other[2]),
+                              "fallen": other[3], "source": "exo_core.closed_loop.simulate"},
+                          "economy": _num(economy), "wall_time": wall, "monitor": monitor,
+                          "bag": str(opts.bag) if opts.bag else None, "problems": problems,
+                          "logs": str(log_dir)}))
+    else:
+        print(f"{'step':>4} {'W_ss [J]':>10} {'W_ds [J]':>10} {'W [J]':>10} {'plant W [J]':>12} {'diff':>9}")
+        for r in rows:
+            print(f"{r['step']:4d} {r['W_ss']:10.3f} {r['W_ds']:10.3f} {r['W']:10.3f} {r['W_plant']:12.3f} "
+                  f"{r['relative_difference']:+9.1e}")
+        if rows:
+            print(f"mean W {mean:.2f} J per step over {len(rows)} steps ({wall:.1f} s of wall time); "
+                  f"monitor: {seen.monitor_message or 'no summary'}")
+        if other is not None:
+            print(f"{other[0]} (exo_core.closed_loop.simulate, same walk): mean W {other[1]:.2f} J per step"
+                  + (f" (fell: {other[3]})" if other[3] else ""))
+            print(f"economy (W_alone - W_exo) / W_alone: {100 * economy:.1f} %")
+        if opts.bag:
+            print(f"bag: {opts.bag}")
+    for p in problems:
+        print(f"exo launch: {p}", file=sys.stderr)
+    if outcome == "fell":
+        print(f"exo launch: the walker fell after {len(rows)} steps: {why}", file=sys.stderr)
+        return 1
+    if outcome in ("node", "timeout", "input"):
+        print(f"exo launch: {why}\n(node logs in {log_dir})", file=sys.stderr)
+        return 2 if outcome == "input" else 1
+    return 1 if problems else 0
+
+
+def _num(x: float) -> float | None:
+    return None if not math.isfinite(x) else x
