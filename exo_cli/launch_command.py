@@ -52,7 +52,6 @@ from exo_core.errors import ExoError
 from exo_core.lockstep import PlantRunConfig
 from exo_core.planning import GaitPlanner, GaitRequest
 from exo_core.plant import PlantConfig
-from exo_nodes.parameters import build_config, to_config_value
 
 DEBOUNCE = 0.002  # s: the brake logic's debounce for the simulated contacts (module docstring)
 DOMAINS = range(201, 233)  # outside the tests' 100-200; Fast DDS accepts up to 232
@@ -151,6 +150,8 @@ def node_parameters(path: Path | None, node: str) -> dict[str, Any]:
 
 def config_of(config_cls: type, values: dict[str, Any]) -> Any:
     """A config table from parameter values (unknown names ignored; LaunchInputError when invalid)."""
+    from exo_nodes.parameters import build_config, to_config_value  # imports rclpy: not for every `exo`
+
     by_name = {leaf.name: leaf for leaf in leaves(config_cls)}
     try:
         return build_config(config_cls, {k: to_config_value(by_name[k], v) for k, v in values.items()
@@ -385,20 +386,34 @@ class NodeExited(RuntimeError):
 # ------------------------------------------------------------------------------------------- report
 
 
-def other_walker(opts: Options) -> tuple[str, float, float, str | None]:
-    """(case, mean W per step, planned W, fall) of the other walker from closed_loop.simulate."""
+@dataclass(frozen=True)
+class Reference:
+    """The walks this run is compared with: the plans (the paper's instantaneous brake timing) of both
+    walkers, and the other walker's closed loop (``exo_core.closed_loop.simulate``, the same steps)."""
+
+    other: str  # "alone" or "exo"
+    W_other: float  # mean W per step of the other walker's closed loop, J
+    fallen_other: str | None
+    W_planned: float  # this walker's plan, J per step
+    W_planned_other: float
+
+
+def reference(opts: Options) -> Reference:
+    """The plans and the other walker's closed loop for the gait and plant of the run (``--params``)."""
     plant_values = node_parameters(opts.params, "plant")
-    request = replace(config_of(GaitRequest, plant_values), exo=not opts.exo)
+    request = config_of(GaitRequest, plant_values)
     plant_cfg = config_of(PlantConfig, plant_values)
     if opts.brake_delay is not None:
         plant_cfg = replace(plant_cfg, brake_delay=opts.brake_delay)
     run = config_of(PlantRunConfig, plant_values)
     brakes = replace(config_of(BrakeConfig, node_parameters(opts.params, "brake_logic")), debounce=DEBOUNCE)
-    solver, plan = GaitPlanner().solve(request, plant_cfg.friction)
+    planner = GaitPlanner()
+    _, mine = planner.solve(replace(request, exo=opts.exo), plant_cfg.friction)
+    solver, plan = planner.solve(replace(request, exo=not opts.exo), plant_cfg.friction)
     duration = plant_cfg.stand_time + 3.0 * opts.steps * request.step_duration + 5.0
     loop = LoopConfig(contact_rate=run.contact_rate, steps=opts.steps, duration=duration)
     result = simulate(solver, plan, plant_cfg, brakes, loop)
-    return request.case.value, result.mean("W"), plan.W, result.fallen
+    return Reference(plan.case.value, result.mean("W"), result.fallen, mine.W, plan.W)
 
 
 def cmd_launch(args: argparse.Namespace) -> int:
@@ -462,52 +477,40 @@ def cmd_launch(args: argparse.Namespace) -> int:
         print("exo launch: interrupted; the nodes were stopped", file=sys.stderr)
         return 130
     watcher.close()
-    return report(opts, watcher.seen, outcome, why, wall, problems, procs, log_dir)
+    return report(opts, watcher.seen, outcome, why, wall, problems, log_dir)
+
+
+def _economy(exo: float, alone: float) -> float:
+    return (alone - exo) / alone
 
 
 def report(opts: Options, seen: Seen, outcome: str, why: str, wall: float, problems: list[str],
-           procs: dict[str, Proc], log_dir: Path) -> int:
-    energies = seen.energies[:opts.steps]
+           log_dir: Path) -> int:
+    """Print the result (table or JSON) and return the exit status."""
     rows = []
-    for e in energies:
+    for e in seen.energies[:opts.steps]:
         n = int(e["step"])
-        plant = seen.plant_steps.get(n, {})
-        w_plant = float(plant["W"]) if "W" in plant else math.nan
+        w_plant = float(seen.plant_steps.get(n, {}).get("W", math.nan))
         rows.append({"step": n, "W_ss": e["W_ss"], "W_ds": e["W_ds"], "W": e["W"], "W_plant": w_plant,
-                     "relative_difference": (e["W"] - w_plant) / w_plant if w_plant else math.nan,
-                     "t_start": e["t_start"], "t_end": e["t_end"]})
+                     "relative_difference": (e["W"] - w_plant) / w_plant, "t_start": e["t_start"],
+                     "t_end": e["t_end"]})
     mean = sum(r["W"] for r in rows) / len(rows) if rows else math.nan
-    other: tuple[str, float, float, str | None] | None = None
-    if rows and outcome == "ok":
-        other = other_walker(opts)
-    case = "exo" if opts.exo else "alone"
-    economy = math.nan
-    if other is not None:
-        w_exo, w_alone = (mean, other[1]) if opts.exo else (other[1], mean)
-        economy = (w_alone - w_exo) / w_alone
+    ref = reference(opts) if rows and outcome == "ok" else None
     monitor = {k: v for k, v in seen.monitor.items() if not k.startswith("publishers.")}
+    doc: dict[str, Any] = {"case": "exo" if opts.exo else "alone", "outcome": outcome, "reason": why or None,
+                           "steps": rows, "W_mean": _num(mean), "wall_time": wall, "problems": problems,
+                           "monitor": monitor, "bag": str(opts.bag) if opts.bag else None,
+                           "logs": str(log_dir)}
+    if ref is not None:
+        mine, other = (mean, ref.W_other), (ref.W_planned, ref.W_planned_other)
+        walked, planned = (mine, other) if opts.exo else (mine[::-1], other[::-1])
+        doc.update(W_planned=ref.W_planned, economy=_economy(*walked), economy_planned=_economy(*planned),
+                   other={"case": ref.other, "W_mean": _num(ref.W_other), "W_planned": ref.W_planned_other,
+                          "fallen": ref.fallen_other, "source": "exo_core.closed_loop.simulate"})
     if opts.json:
-        print(json.dumps({"case": case, "outcome": outcome, "reason": why or None, "steps": rows,
-                          "W_mean": _num(mean), "other": None if other is None else {
-                              "case": other[0], "W_mean": _num(other[1]), "W_planned": _num(other[2]),
-                              "fallen": other[3], "source": "exo_core.closed_loop.simulate"},
-                          "economy": _num(economy), "wall_time": wall, "monitor": monitor,
-                          "bag": str(opts.bag) if opts.bag else None, "problems": problems,
-                          "logs": str(log_dir)}))
+        print(json.dumps(doc))
     else:
-        print(f"{'step':>4} {'W_ss [J]':>10} {'W_ds [J]':>10} {'W [J]':>10} {'plant W [J]':>12} {'diff':>9}")
-        for r in rows:
-            print(f"{r['step']:4d} {r['W_ss']:10.3f} {r['W_ds']:10.3f} {r['W']:10.3f} {r['W_plant']:12.3f} "
-                  f"{r['relative_difference']:+9.1e}")
-        if rows:
-            print(f"mean W {mean:.2f} J per step over {len(rows)} steps ({wall:.1f} s of wall time); "
-                  f"monitor: {seen.monitor_message or 'no summary'}")
-        if other is not None:
-            print(f"{other[0]} (exo_core.closed_loop.simulate, same walk): mean W {other[1]:.2f} J per step"
-                  + (f" (fell: {other[3]})" if other[3] else ""))
-            print(f"economy (W_alone - W_exo) / W_alone: {100 * economy:.1f} %")
-        if opts.bag:
-            print(f"bag: {opts.bag}")
+        print_table(doc, seen.monitor_message)
     for p in problems:
         print(f"exo launch: {p}", file=sys.stderr)
     if outcome == "fell":
@@ -517,6 +520,31 @@ def report(opts: Options, seen: Seen, outcome: str, why: str, wall: float, probl
         print(f"exo launch: {why}\n(node logs in {log_dir})", file=sys.stderr)
         return 2 if outcome == "input" else 1
     return 1 if problems else 0
+
+
+def print_table(doc: dict[str, Any], monitor: str) -> None:
+    """The human-readable report of :func:`report`."""
+    rows = doc["steps"]
+    if rows:
+        print(f"{'step':>4} {'W_ss [J]':>10} {'W_ds [J]':>10} {'W [J]':>10} {'plant W [J]':>12} {'diff':>9}")
+    for r in rows:
+        print(f"{r['step']:4d} {r['W_ss']:10.3f} {r['W_ds']:10.3f} {r['W']:10.3f} {r['W_plant']:12.3f} "
+              f"{r['relative_difference']:+9.1e}")
+    if rows:
+        print(f"mean W {doc['W_mean']:.2f} J per step over {len(rows)} steps ({doc['wall_time']:.1f} s "
+              f"of wall time); monitor: {monitor or 'no summary'}")
+    if "other" in doc:
+        o = doc["other"]
+        print(f"planned (the paper's instantaneous brake timing): W {doc['W_planned']:.2f} J per step; "
+              f"walked: {100 * (doc['W_mean'] / doc['W_planned'] - 1):+.1f} %")
+        print(f"{o['case']} (exo_core.closed_loop.simulate, same walk): mean W {o['W_mean']:.2f} J per step"
+              + (f" (fell: {o['fallen']})" if o["fallen"] else "") + f"; planned {o['W_planned']:.2f} J")
+        print(f"economy (W_alone - W_exo) / W_alone: {100 * doc['economy']:.1f} % walked, "
+              f"{100 * doc['economy_planned']:.1f} % planned")
+    if doc["outcome"] == "fell":
+        print(f"FELL after {len(rows)} steps: {doc['reason']}")
+    if doc["bag"]:
+        print(f"bag: {doc['bag']}")
 
 
 def _num(x: float) -> float | None:
