@@ -168,17 +168,7 @@ class PlantNode(Node):
         return sample
 
     def summary(self) -> DiagnosticStatus:
-        p, st = self.sim.plant, self.sim.stats
-        rtf = p.time / self.walk_wall if self.walk_wall > 0 else 0.0
-        state = (f"fell: {p.fallen}" if p.fallen else f"walked {len(p.steps)} steps" if self.sim.finished
-                 else "walking" if self.started else "waiting to start")
-        level = DiagnosticStatus.ERROR if p.fallen else DiagnosticStatus.OK
-        values = {"time": p.time, "steps": len(p.steps), "real_time_factor": rtf,
-                  "wall_walking": self.walk_wall, "wall_waiting": st.waited, "fallen": p.fallen or ""}
-        for what, table in (("answered", st.answered), ("timeouts", st.timeouts), ("slowest", st.slowest)):
-            values.update({f"{what}.{k}": v for k, v in table.items()})
-        text = f"{state} at t = {p.time:.3f} s (real-time factor {rtf:.2f})"
-        return m.summary_status(self.status, level, text, values)
+        return m.summary_status(self.status, self.sim, self.started, self.walk_wall)
 
     def on_summary(self) -> None:
         if not self.sim.running:
