@@ -419,10 +419,11 @@ def _trapezoid(t: Array, f: Array, a: float, b: float) -> float:
 class PublishedWalk:
     """What a plant node publishes during a closed-loop walk, in publication order: one
     :class:`~exo_core.plant.PlantSample` per tick (``exo/joint_states``), then the
-    :class:`DoubleSupport` of each step completed in that tick (``exo/double_support``); the plant's
-    events and step records (the reference energies)."""
+    :class:`~exo_core.plant.StepRecord` of each step completed in that tick (its double support goes out on
+    ``exo/double_support``: :meth:`DoubleSupport.from_applied`); the plant's events and step records (the
+    reference energies)."""
 
-    feed: list[PlantSample | DoubleSupport]
+    feed: list[PlantSample | StepRecord]
     events: list[PlantEvent]
     steps: list[StepRecord]
     fallen: str | None
@@ -433,14 +434,14 @@ def published_walk(plant: Plant, brakes: BrakeConfig, steps: int) -> PublishedWa
     :func:`exo_core.closed_loop.simulate`, ticked as the plant node ticks it: :mod:`exo_core.lockstep`)."""
     sim = LockstepPlant(plant, PlantRunConfig(steps=steps))
     state = initial_state(0.0)
-    feed: list[PlantSample | DoubleSupport] = []
+    feed: list[PlantSample | StepRecord] = []
     events: list[PlantEvent] = []
 
     def publish(completed: list[StepRecord]) -> None:
         nonlocal state
         smp = plant.sample()
         feed.append(smp)
-        feed.extend(DoubleSupport.from_applied(r.applied, r.stance) for r in completed if r.applied)
+        feed.extend(completed)
         loads = tuple(FootSample(leg, plant.time, load=smp.ground[leg][1]) for leg in Leg)
         state, commands, _ = brake_step(state, Inputs(plant.time, loads), brakes)
         for leg in Leg:

@@ -2,9 +2,10 @@
 
 The plant's samples at 1 kHz, as the plant node publishes them (exo_core.energy.published_walk: the
 state after each tick, the pre-event state at an event's stamp), and one double-support message per
-step: the meter gets the loop's StepRecord energies back. W_minus and W_plus are exact (the same eqs. 34-38 on the same
-numbers); W_ss and W_wait carry the trapezoid error of 1 kHz samples against the plant's RK4
-quadrature: measured 2.5e-6 relative (exo) and 9.3e-6 (alone) for W_ss, 1e-6 relative for W_wait.
+step: the meter gets the loop's StepRecord energies back. W_minus and W_plus are exact (the same
+eqs. 34-38 on the same numbers); W_ss and W_wait carry the trapezoid error of 1 kHz samples against
+the plant's RK4 quadrature: measured 2.5e-6 relative (exo) and 9.3e-6 (alone) for W_ss, 1e-6 relative
+for W_wait; W to 1.2e-7 (exo) and 3.0e-7 (alone).
 """
 
 from __future__ import annotations
@@ -55,7 +56,11 @@ def walk(case: Case) -> Walk:
     rest = np.zeros(6)
     feed: list[tuple[str, object]] = []
     for item in w.feed:
-        feed.append(("js", item) if isinstance(item, PlantSample) else ("ds", item))
+        if isinstance(item, PlantSample):
+            feed.append(("js", item))
+        else:
+            assert item.applied is not None
+            feed.append(("ds", DoubleSupport.from_applied(item.applied, item.stance)))
         if isinstance(item, PlantSample) and abs(item.time - push) < 1e-12:
             feed.append(("start", DoubleSupport(start, push - start, (rest,) * 5, rest, rest)))
     ref = simulate(solver, plan, brake_config=BRAKES, config=LoopConfig(steps=STEPS))
