@@ -11,6 +11,7 @@ import math
 import sys
 from typing import Any, NoReturn
 
+from exo_cli.bag_commands import add_bag_parsers
 from exo_cli.launch_command import add_launch_parser
 from exo_cli.run_command import add_run_parser
 from exo_cli.scenario_command import add_scenario_parser
@@ -199,6 +200,7 @@ def build_parser() -> Parser:
     add_launch_parser(sub)
     add_simulate_parser(sub)
     add_scenario_parser(sub)
+    add_bag_parsers(sub)
     return parser
 
 

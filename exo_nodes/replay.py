@@ -182,7 +182,8 @@ class Replay(Node):
         self.clock_pub.publish(ClockMsg(clock=Time(nanoseconds=self.player.bag_time()).to_msg()))
 
     def show_progress(self, end: str = "") -> None:
-        line = progress_line(self.player, self.window.start_ns, self.bag.info.end_ns)
+        until = self.window.until_ns
+        line = progress_line(self.player, self.window.start_ns, until if until >= 0 else self.bag.info.end_ns)
         sys.stderr.write("\r\x1b[K" + line + end)
         sys.stderr.flush()
 

@@ -1,0 +1,238 @@
+"""``exo replay BAG [options]``, ``exo bag info BAG`` and ``exo bag recover BAG``.
+
+``exo replay`` takes ``ros2 bag play``'s options (same names and meanings; see msgs_doc/replay.md) and runs
+the replay node (:mod:`exo_nodes.replay`) in this process with the options as its parameters, so
+``exo replay B --rate 2`` is ``exo run replay -p bag:=B -p rate:=2.0``. ROS arguments for the node go after
+``--ros-args``.
+The options are checked before ROS starts; every problem is one line on stderr and exit status 2.
+As with ``ros2 bag play``, list options (``--topics A B``) take every word up to the next option: put BAG
+first, or end the list with ``--``.
+
+``exo bag info`` prints what ``ros2 bag info`` shows; a truncated bag (writer killed) is shown as far as it is
+readable, with a note naming ``exo bag recover``. ``exo bag recover`` rewrites such a bag into complete,
+indexed files and reports the messages kept and lost.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from typing import Any
+
+from exo_core.bag import BagError, RecoverReport, TruncatedBagError, open_bag, recover
+from exo_core.config import check
+from exo_core.playback import (
+    PlaybackError,
+    Progress,
+    ReplayConfig,
+    TopicFilter,
+    load_qos_overrides,
+    parse_remaps,
+    validate_replay_config,
+)
+
+
+def _non_negative(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a finite number >= 0")
+    return value
+
+
+def _positive(text: str) -> float:
+    value = _non_negative(text)
+    if value == 0:
+        raise argparse.ArgumentTypeError(f"{text!r} is not > 0")
+    return value
+
+
+def add_bag_parsers(sub: Any) -> None:
+    """Register ``exo replay`` and ``exo bag {info,recover}`` on the ``exo`` subparsers object."""
+    p = sub.add_parser("replay", help="play a bag into the ROS graph (ros2 bag play's options)",
+                       description="Publish a bag's messages with their recorded timing and QoS, like "
+                                   "`ros2 bag play` (same options, same meanings).")
+    p.add_argument("bag", metavar="BAG", help="bag directory (metadata.yaml + .mcap files) or a bare .mcap")
+    p.add_argument("-r", "--rate", type=_positive, default=1.0, help="playback rate (> 0, default 1)")
+    p.add_argument("-l", "--loop", action="store_true", help="play again from the start at the end, forever")
+    p.add_argument("--topics", nargs="+", default=[], metavar="TOPIC", help="play only these topics")
+    p.add_argument("--exclude-topics", nargs="+", default=[], metavar="TOPIC", help="never play these topics")
+    p.add_argument("-e", "--regex", "--topics-regex", dest="regex", default="", metavar="REGEX",
+                   help="also play topics fully matching REGEX (with --topics: either admits a topic)")
+    p.add_argument("-x", "--exclude-regex", default="", metavar="REGEX",
+                   help="never play topics fully matching REGEX")
+    p.add_argument("-m", "--remap", nargs="+", default=[], metavar="OLD:=NEW",
+                   help="publish recorded topic OLD as NEW")
+    p.add_argument("--start-offset", type=_non_negative, default=0.0, metavar="SEC",
+                   help="start this many seconds into the bag")
+    p.add_argument("--playback-duration", type=_non_negative, default=None, metavar="SEC",
+                   help="play this much bag time from the start (with --playback-until: the later end wins)")
+    until = p.add_mutually_exclusive_group()
+    until.add_argument("--playback-until", "--playback-until-sec", dest="until_sec", type=float, default=None,
+                       metavar="SEC", help="play up to this bag time, seconds since the epoch")
+    until.add_argument("--playback-until-nsec", dest="until_nsec", type=int, default=None, metavar="NSEC",
+                       help="play up to this bag time, nanoseconds since the epoch")
+    p.add_argument("-d", "--delay", type=_non_negative, default=0.0, metavar="SEC",
+                   help="wait this long (wall time) before each pass")
+    p.add_argument("-p", "--start-paused", action="store_true",
+                   help="start paused (resume with the ~/resume or ~/toggle_paused service)")
+    p.add_argument("--clock", type=_positive, nargs="?", const=40.0, default=0.0, metavar="HZ",
+                   help="publish bag time on /clock at HZ (default 40 when given without a value)")
+    p.add_argument("--qos-profile-overrides-path", default="", metavar="FILE",
+                   help="YAML file of QoS profiles by topic (ros2 bag play's format)")
+    p.add_argument("--progress", action="store_true",
+                   help="show the progress line even when stderr is not a terminal")
+    p.add_argument("--skip-unknown-types", action="store_true",
+                   help="skip topics whose message package is not installed (a warning) instead of failing")
+    p.add_argument("--allow-truncated", action="store_true",
+                   help="play the intact part of a truncated bag instead of refusing it")
+    p.add_argument("--ros-args", dest="ros_args", nargs=argparse.REMAINDER, default=[],
+                   help="ROS arguments for the replay node (e.g. -r __node:=player)")
+    p.set_defaults(func=cmd_replay)
+
+    bag = sub.add_parser("bag", help="inspect and repair bags (exo bag info|recover BAG)",
+                         description="Inspect and repair rosbag2 MCAP bags.")
+    verbs = bag.add_subparsers(dest="bag_command", metavar="VERB", parser_class=type(bag))
+    i = verbs.add_parser("info", help="what a bag holds (like ros2 bag info)",
+                         description="Duration, start and end, messages per topic, types, size and storage.")
+    i.add_argument("bag", metavar="BAG", help="bag directory or .mcap file")
+    i.add_argument("--topic-name", action="store_true", help="print only the topic names")
+    i.set_defaults(func=cmd_info)
+    r = verbs.add_parser("recover", help="rewrite a bag whose writer was killed into complete, indexed files",
+                         description="Rewrite every file without a valid summary with all its intact "
+                                     "messages (the original kept as FILE.orig) and rewrite metadata.yaml.")
+    r.add_argument("bag", metavar="BAG", help="bag directory or .mcap file")
+    r.add_argument("--no-backup", action="store_true", help="do not keep the damaged originals (FILE.orig)")
+    r.set_defaults(func=cmd_recover)
+    bag.set_defaults(func=lambda args: _usage(bag))
+
+
+def _usage(parser: argparse.ArgumentParser) -> int:
+    parser.print_usage(sys.stderr)
+    print(f"{parser.prog}: error: name a verb: info or recover", file=sys.stderr)
+    return 2
+
+
+# ------------------------------------------------------------------------------------------ replay
+
+
+def replay_config(args: argparse.Namespace) -> ReplayConfig:
+    """The node's scalar parameters from ``exo replay``'s options (checked: ExoError with one sentence)."""
+    duration = -1.0 if args.playback_duration is None else args.playback_duration
+    if args.until_nsec is not None:
+        until = args.until_nsec
+    elif args.until_sec is not None:
+        until = round(args.until_sec * 1e9) if math.isfinite(args.until_sec) else -1
+    else:
+        until = -1
+    cfg = ReplayConfig(bag=args.bag, rate=args.rate, loop=args.loop, topics_regex=args.regex,
+                       exclude_regex=args.exclude_regex, start_offset=args.start_offset,
+                       playback_duration=duration, playback_until_nsec=until, delay=args.delay,
+                       start_paused=args.start_paused, clock=args.clock,
+                       qos_profile_overrides_path=args.qos_profile_overrides_path,
+                       skip_unknown_types=args.skip_unknown_types, allow_truncated=args.allow_truncated,
+                       progress=Progress.ALWAYS if args.progress else Progress.AUTO)
+    check(cfg)
+    problems = validate_replay_config(cfg)
+    if problems:
+        raise PlaybackError(problems[0])
+    TopicFilter(tuple(args.topics), tuple(args.exclude_topics), args.regex, args.exclude_regex)
+    parse_remaps(args.remap)
+    if cfg.qos_profile_overrides_path:
+        load_qos_overrides(cfg.qos_profile_overrides_path)
+    return cfg
+
+
+def _yaml(value: Any) -> str:
+    """A parameter value as ``-p name:=value`` wants it (YAML; strings quoted so nothing is reinterpreted)."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(_yaml(v) for v in value) + "]"
+    return json.dumps(str(value))
+
+
+def replay_argv(args: argparse.Namespace) -> list[str]:
+    """The replay node's command line for ``exo replay``'s options."""
+    cfg = replay_config(args)
+    params: dict[str, Any] = {}
+    defaults = ReplayConfig()
+    for name in ReplayConfig.__dataclass_fields__:
+        value = getattr(cfg, name)
+        if value != getattr(defaults, name) or name == "bag":
+            params[name] = value.value if isinstance(value, Progress) else value
+    arrays = {"topics": args.topics, "exclude_topics": args.exclude_topics, "remap": args.remap}
+    params.update({name: list(value) for name, value in arrays.items() if value})
+    argv = ["exo replay", "--ros-args"]
+    for name, value in params.items():
+        argv += ["-p", f"{name}:={_yaml(value)}"]
+    extra = list(args.ros_args)
+    return argv + (extra[1:] if extra[:1] == ["--ros-args"] else extra)
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    """``exo replay``: the node's exit status (0 at the end of playback or after SIGINT; 2 for bad input)."""
+    from exo_nodes import registry
+
+    argv = replay_argv(args)
+    return int(registry.load_main(registry.lookup("replay"))(argv))
+
+
+# -------------------------------------------------------------------------------------- info, recover
+
+
+def cmd_info(args: argparse.Namespace) -> int:
+    """``exo bag info``: 0, also for a truncated bag (shown as far as readable); 2 for a foreign file."""
+    try:
+        bag = open_bag(args.bag)
+    except TruncatedBagError:
+        bag = open_bag(args.bag, allow_truncated=True)
+    if args.topic_name:
+        print("\n".join(t.name for t in bag.info.topics))
+    else:
+        print(bag.info.format())
+    return 0
+
+
+def recover_text(report: RecoverReport) -> str:
+    """What ``exo bag recover`` prints: totals, then one line per file."""
+    if not report.changed:
+        lines = [f"{report.path}: nothing to recover ({report.messages_kept} messages, all files complete)"]
+    else:
+        lines = [f"{report.path}: {report.messages_kept} messages kept, "
+                 f"{report.messages_lost} lost (at least)"]
+    for f in report.files:
+        if f.was_complete:
+            lines.append(f"  {f.path.name}: complete, left as it was ({f.messages_kept} messages)")
+            continue
+        parts = [f"{f.messages_kept} messages kept"]
+        if f.messages_salvaged:
+            parts.append(f"{f.messages_salvaged} of them from the cut-off last chunk")
+        parts.append(f"{f.messages_lost} cut-off record(s) lost")
+        if f.chunks_dropped:
+            parts.append(f"{f.chunks_dropped} damaged chunk(s) dropped")
+        if f.bytes_discarded:
+            parts.append(f"{f.bytes_discarded} bytes of damaged tail discarded")
+        kept = f"; original kept as {f.backup.name}" if f.backup else ""
+        lines.append(f"  {f.path.name}: rewritten: {', '.join(parts)}{kept}")
+    if report.metadata_written and report.changed:
+        lines.append("  metadata.yaml rewritten")
+    return "\n".join(lines)
+
+
+def cmd_recover(args: argparse.Namespace) -> int:
+    """``exo bag recover``: 0 when the bag is complete afterwards; 2 for input that is no MCAP bag."""
+    try:
+        report = recover(args.bag, keep_original=not args.no_backup)
+    except OSError as exc:
+        raise BagError(f"cannot recover {args.bag}: {exc.strerror or exc}") from None
+    print(recover_text(report))
+    return 0
