@@ -1,0 +1,135 @@
+"""``exo launch`` end to end: the four nodes as processes over DDS, energies, the bag, a fall, bad input.
+
+The walk's energies are checked against the plant's own account (its /diagnostics step statuses, in the
+JSON output) and against exo_core.closed_loop.simulate of the same walk; the bag is read by
+exo_core.bag (strict) and by the independent reader rosbags, every topic of the graph present.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from exo_core import brake as bk
+from exo_core.bag import open_bag
+from exo_core.closed_loop import LoopConfig, simulate
+from exo_core.gait import GaitSolver, GaitSpec
+from exo_core.model import Case
+from exo_core.params import ModelParams
+
+ROOT = Path(__file__).resolve().parents[2]
+GRAPH_TOPICS = {"/clock", "/exo/joint_states", "/exo/left/foot_wrench", "/exo/right/foot_wrench",
+                "/exo/markers", "/exo/double_support", "/exo/reference", "/exo/double_support_plan",
+                "/exo/energy", "/diagnostics", "/rosout"}
+BRAKE_TOPICS = {"/exo/left/knee_brake", "/exo/right/knee_brake", "/exo/brake_state"}
+
+
+def launch(*args: str, timeout: float = 120.0) -> tuple[int, Any, str, float]:
+    """Run ``exo launch --json ARGS`` (this test run's ROS domain is inherited); (status, JSON, stderr, s)."""
+    t0 = time.monotonic()
+    p = subprocess.run([sys.executable, "-m", "exo_cli.main", "launch", "--json", *args], cwd=ROOT,
+                       capture_output=True, text=True, timeout=timeout, env=os.environ.copy())
+    doc = json.loads(p.stdout) if p.stdout.strip().startswith("{") else None
+    return p.returncode, doc, p.stderr, time.monotonic() - t0
+
+
+def closed_loop(case: Case, steps: int) -> list[float]:
+    solver = GaitSolver(ModelParams(), case)
+    ref = simulate(solver, solver.solve(GaitSpec(0.5, 0.45)), brake_config=bk.BrakeConfig(debounce=0.002),
+                   config=LoopConfig(steps=steps))
+    return [s.W for s in ref.steps]
+
+
+def check_energies(doc: Any, case: Case, steps: int) -> None:
+    assert [r["step"] for r in doc["steps"]] == list(range(1, steps + 1))
+    for r, w in zip(doc["steps"], closed_loop(case, steps), strict=True):
+        first = r["step"] == 1  # the start from standing: see msgs_doc/energy_monitor.md
+        assert r["W"] == pytest.approx(r["W_plant"], rel=2e-4 if first else 1e-6)
+        assert r["W_plant"] == pytest.approx(w, rel=1e-9)  # the graph walks closed_loop.simulate's walk
+    assert doc["monitor"]["missed_joint_states"] == "0" and doc["monitor"]["skipped_steps"] == "0"
+
+
+def test_launch_walks_measures_and_records_every_topic(ros_domain: int, tmp_path: Path) -> None:
+    bag = tmp_path / "walk"
+    rc, doc, err, took = launch("--steps", "3", "--bag", str(bag))
+    assert rc == 0, err
+    assert doc["outcome"] == "ok" and doc["problems"] == [], err
+    check_energies(doc, Case.EXO, 3)
+    # the finding kept visible: the contact-based release costs the human against the paper's timing
+    assert doc["W_mean"] > 1.2 * doc["W_planned"] and doc["other"]["case"] == "alone"
+    assert 0.0 < doc["economy"] < doc["economy_planned"]
+
+    b = open_bag(bag)  # strict: the monitor closed it on SIGINT
+    counts = {t.name: t.message_count for t in b.info.topics}
+    assert GRAPH_TOPICS | BRAKE_TOPICS <= set(counts), sorted(counts)
+    assert counts["/exo/energy"] == 3 and counts["/exo/double_support"] == 3
+    assert counts["/exo/joint_states"] >= int(doc["monitor"]["joint_states"])
+    assert all(counts[t] >= 1 for t in GRAPH_TOPICS | BRAKE_TOPICS)
+
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    seen: dict[str, int] = {}
+    with Reader(bag) as reader:
+        for conn, _, raw in reader.messages():
+            store.deserialize_cdr(raw, conn.msgtype)
+            seen[conn.topic] = seen.get(conn.topic, 0) + 1
+    assert seen == {t: n for t, n in counts.items() if n}
+    print(f"\nexo launch --steps 3 --bag: {took:.1f} s; {sum(counts.values())} messages on {len(counts)} "
+          "topics")
+
+
+def test_launch_biped_alone(ros_domain: int) -> None:
+    rc, doc, err, took = launch("--steps", "2", "--no-exo")
+    assert rc == 0 and doc["case"] == "alone", err
+    check_energies(doc, Case.ALONE, 2)
+    assert doc["W_mean"] == pytest.approx(doc["W_planned"], rel=1e-4)  # no brakes, no wait: the plan
+    assert doc["other"]["case"] == "exo"
+    print(f"\nexo launch --steps 2 --no-exo: {took:.1f} s")
+
+
+def test_a_late_brake_is_a_fall_exit_1_and_in_the_bag(ros_domain: int, tmp_path: Path) -> None:
+    bag = tmp_path / "fall"
+    rc, doc, err, took = launch("--steps", "3", "--brake-delay", "0.1", "--bag", str(bag))
+    assert rc == 1 and doc["outcome"] == "fell" and doc["reason"], err
+    assert "the walker fell" in err
+    b = open_bag(bag)
+    statuses = [s for m in b.messages(["/diagnostics"]) for s in b.decode(m).status]
+    falls = [s for s in statuses if s.name.endswith("plant: event")
+             and any(kv.key == "kind" and kv.value == "fall" for kv in s.values)]
+    assert len(falls) == 1 and falls[0].message == doc["reason"] and falls[0].level == 2  # ERROR
+    print(f"\nexo launch --brake-delay 0.1: {took:.1f} s; {doc['reason']}")
+
+
+@pytest.mark.parametrize("args, text", [
+    (["--steps", "0"], "--steps must be in [1, 100000]"),
+    (["--brake-delay", "0.7"], "--brake-delay must be in [0, 0.5] s"),
+    (["--real-time-factor", "fast"], "--real-time-factor must be in (0, 1000] or 'max'"),
+    (["--params", "/nonexistent/params.yaml"], "cannot be read as YAML"),
+])
+def test_bad_input_is_exit_2_before_anything_starts(args: list[str], text: str) -> None:
+    p = subprocess.run([sys.executable, "-m", "exo_cli.main", "launch", *args], cwd=ROOT, capture_output=True,
+                       text=True, timeout=60)
+    assert p.returncode == 2 and text in p.stderr and "Traceback" not in p.stderr, p.stderr
+
+
+def test_existing_bag_and_bad_parameter_values_are_exit_2(tmp_path: Path) -> None:
+    bag = tmp_path / "bag"
+    bag.mkdir()
+    (bag / "x").write_text("")
+    p = subprocess.run([sys.executable, "-m", "exo_cli.main", "launch", "--bag", str(bag)], cwd=ROOT,
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2 and "already exists" in p.stderr, p.stderr
+    params = tmp_path / "params.yaml"
+    params.write_text("plant:\n  ros__parameters:\n    step_duration: -1.0\n")
+    p = subprocess.run([sys.executable, "-m", "exo_cli.main", "launch", "--params", str(params)], cwd=ROOT,
+                       capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2 and "step_duration" in p.stderr and "Traceback" not in p.stderr, p.stderr
