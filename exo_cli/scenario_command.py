@@ -43,6 +43,9 @@ def add_scenario_parser(sub: Any) -> None:
     r.add_argument("--log-dir", type=Path, metavar="DIR", help="node logs here (default: a temp directory)")
     r.add_argument("--allowance", type=float, default=0.005, metavar="S",
                    help="added to every expectation's `within` for DDS both ways, s (default 0.005)")
+    r.add_argument("--retries", type=int, default=1, metavar="N",
+                   help="repeat a failed run up to N times when this process fell behind the schedule "
+                        "(a busy machine), default 1")
     r.add_argument("--json", action="store_true", help="print one JSON object")
     r.set_defaults(func=cmd_scenario_run)
     p.set_defaults(func=lambda args: p.error("name an action: run"))
@@ -90,7 +93,7 @@ def cmd_scenario_run(args: argparse.Namespace) -> int:
             print(result.report(), flush=True)
 
     results = runner.run_dds(scenarios, node_cmd or runner.DEFAULT_NODE_CMD, args.log_dir, args.namespace,
-                             args.allowance, progress)
+                             args.allowance, progress, args.retries)
     commands = [x for r in results for x in r.command_latencies]
     events = [x for r in results for x in r.event_latencies]
     passed = sum(r.passed for r in results)

@@ -31,6 +31,7 @@ DIAGNOSTICS_TOPIC = "/diagnostics"
 HARDWARE_ID = "exo_knee_brakes"
 EVENT, SUMMARY = "event", "summary"  # the two kinds of status, after "<node>: " in DiagnosticStatus.name
 PUBLISHERS = "publishers."  # summary keys: publishers.<input topic> = publishers matched
+MAX_TICK_GAP = "max_tick_gap"  # summary key: longest time between two staleness ticks since activation, s
 
 # Contact input: best effort matches publishers of either reliability (a reliable subscription would get
 # nothing from a best-effort sensor driver), and a lost sample is better than a late retransmitted one:
@@ -135,9 +136,10 @@ def events_array(node: str, stamp: Time, events: Iterable[Event], state: BrakeSt
 
 
 def summary_array(node: str, stamp: Time, lifecycle: str, state: BrakeState | None, commands: Commands,
-                  inputs: Mapping[str, int]) -> DiagnosticArray:
-    """The summary: lifecycle state, phase and commands, active faults, fault counters, and the number of
-    publishers matched per input topic (``inputs``: ``publishers./exo/left/foot_wrench`` etc.).
+                  extra: Mapping[str, str]) -> DiagnosticArray:
+    """The summary: lifecycle state, phase and commands, active faults, fault counters, then ``extra``:
+    the node's own values (publishers matched per input topic: ``publishers./exo/left/foot_wrench``...;
+    ``max_tick_gap``).
 
     Level OK when active outside the fail-safe; WARN when locked by the lifecycle (not active) or by a
     restart only; ERROR when any other fault keeps the knees locked.
@@ -154,7 +156,7 @@ def summary_array(node: str, stamp: Time, lifecycle: str, state: BrakeState | No
         values = _state_values(commands, state.counts.items()) + [
             KeyValue(key="active_faults", value=", ".join(faults)),
             KeyValue(key="rejected_samples", value=str(state.rejected))]
-    values += [KeyValue(key=f"{PUBLISHERS}{topic}", value=str(n)) for topic, n in inputs.items()]
+    values += [KeyValue(key=k, value=v) for k, v in extra.items()]
     status = DiagnosticStatus(level=level, name=f"{node}: {SUMMARY}", message=text, hardware_id=HARDWARE_ID,
                               values=[KeyValue(key="lifecycle", value=lifecycle), *values])
     return DiagnosticArray(header=Header(stamp=stamp), status=[status])
@@ -165,12 +167,14 @@ def status_values(status: DiagnosticStatus) -> dict[str, str]:
     return {kv.key: kv.value for kv in status.values}
 
 
-def matched_inputs(status: DiagnosticStatus, node: str) -> dict[str, int] | None:
-    """Publishers matched per input topic, from a :func:`summary_array` status of ``node`` (else None)."""
-    if status.name != f"{node}: {SUMMARY}":
-        return None
-    values = status_values(status)
-    return {k.removeprefix(PUBLISHERS): int(v) for k, v in values.items() if k.startswith(PUBLISHERS)}
+def summary_of(status: DiagnosticStatus, node: str) -> dict[str, str] | None:
+    """The values of a :func:`summary_array` status of ``node`` (else None)."""
+    return status_values(status) if status.name == f"{node}: {SUMMARY}" else None
+
+
+def matched_inputs(summary: Mapping[str, str]) -> dict[str, int]:
+    """Publishers matched per input topic, from :func:`summary_of`'s values."""
+    return {k.removeprefix(PUBLISHERS): int(v) for k, v in summary.items() if k.startswith(PUBLISHERS)}
 
 
 def event_of(status: DiagnosticStatus, node: str, time: float) -> Event | None:

@@ -42,6 +42,7 @@ class BrakeLogic(ExoLifecycleNode):
         self.sent: Commands | None = None
         self.inputs: list = []
         self.ticker = None
+        self.max_tick_gap = 0.0
         self.create_timer(SUMMARY_PERIOD, self.publish_summary)
         self.publish_commands(core.SAFE_COMMANDS)
 
@@ -61,6 +62,7 @@ class BrakeLogic(ExoLifecycleNode):
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         self.base = bi.TimeBase(self.get_clock().now().nanoseconds)
         self.state = core.initial_state(0.0)
+        self.last_tick = self.max_tick_gap = 0.0  # s: the executor's worst delay shows here
         self.ticker = self.create_timer(self.config.stale_timeout / 2, self.on_tick)
         self.apply(Inputs(self.now()))
         return super().on_activate(state)
@@ -96,7 +98,9 @@ class BrakeLogic(ExoLifecycleNode):
 
     def on_tick(self) -> None:
         if self.state is not None:
-            self.apply(Inputs(self.now()))
+            now = self.now()
+            self.max_tick_gap, self.last_tick = max(self.max_tick_gap, now - self.last_tick), now
+            self.apply(Inputs(now))
 
     def apply(self, inputs: Inputs) -> None:
         assert self.state is not None
@@ -129,10 +133,11 @@ class BrakeLogic(ExoLifecycleNode):
         self.inputs = []
 
     def publish_summary(self, lifecycle: str | None = None) -> None:
-        inputs = {sub.topic_name: sub.get_publisher_count() for sub in self.inputs}
+        extra = {f"{bi.PUBLISHERS}{sub.topic_name}": str(sub.get_publisher_count()) for sub in self.inputs}
+        extra[bi.MAX_TICK_GAP] = f"{self.max_tick_gap:.6f}"
         self.diagnostics.publish(bi.summary_array(self.status_name, self.get_clock().now().to_msg(),
                                                   lifecycle or self.lifecycle_state, self.state,
-                                                  self.sent or core.SAFE_COMMANDS, inputs))
+                                                  self.sent or core.SAFE_COMMANDS, extra))
 
 
 def main(args: list[str] | None = None) -> int:

@@ -18,6 +18,13 @@ pure runner does, and the downtime of a real process restart (0.5-3 s: start-up 
 out of the timeline; what the new process outputs during the cut counts at t. The old process's
 outputs after the SIGTERM are checked separately (both locked) and are not part of the timeline.
 
+Timing over DDS: every ``within`` of an expectation is widened by an *allowance* (default 5 ms: DDS
+both ways plus the node's work, p99 ~2 ms measured here) and the recovery/staleness decisions, which
+the core takes on clock time, come up to one sample later than in the pure run. A run in which this
+process published a message more than 10 ms late, or the node reports (``max_tick_gap`` in its final
+summary) that its staleness timer came more than 10 ms late, was *disturbed*: the machine was too busy
+to say anything about timing; :func:`run_dds` repeats a disturbed run that failed (``retries``).
+
 Latency (s): for every expectation, ``latency`` is from t to the node's matching output, as
 ``check_expectations`` reports it; ``transport`` is from the message that triggered the same output in
 the pure run (:func:`~exo_core.scenario.run_scenario`, same stamps) to its arrival here: DDS both ways
@@ -29,6 +36,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import gc
 import math
 import os
 import shlex
@@ -76,6 +84,7 @@ READY_TIMEOUT = 20.0  # s: process start-up (~1 s) + discovery (0.3-2.7 s measur
 STOP_TIMEOUT = 5.0  # s: a node must exit this long after SIGINT/SIGTERM
 TAIL = 0.05  # s: how long outputs are still recorded after the scenario's end
 DEFAULT_ALLOWANCE = 0.005  # s: added to every `within` for DDS both ways (see the module docstring)
+LATE_LIMIT = 0.01  # s: a message this late means the run was disturbed (two samples at 200 Hz)
 
 
 class RunnerError(ExoError):
@@ -217,7 +226,7 @@ class BrakeLink:
         with self._lock:
             self.latest: dict[str, Any] = {}
             self.received = {"left": 0, "right": 0, "phase": 0}
-            self.node_inputs: dict[str, int] = {}  # the node's own count of publishers per input topic
+            self.summary: dict[str, str] = {}  # the node's latest /diagnostics summary
             if timeline:
                 self.records: list[tuple[float, int, str | None, Any, tuple[Event, ...]]] = []
 
@@ -254,8 +263,8 @@ class BrakeLink:
 
     def _on_diagnostics(self, msg: DiagnosticArray, info: dict[str, Any]) -> None:
         for status in msg.status:
-            if (inputs := bi.matched_inputs(status, self.status_name)) is not None:
-                self.node_inputs = inputs
+            if (summary := bi.summary_of(status, self.status_name)) is not None:
+                self.summary = summary
         self._record(info, None, None, tuple(msg.status))
 
     def commands(self) -> Commands | None:
@@ -265,13 +274,19 @@ class BrakeLink:
             return None
         return Commands(v["left"], v["right"], v["phase"])
 
-    def publish(self, sample: FootSample, base_ns: int) -> None:
-        """One contact message; a load's header stamp is ``base_ns`` + the sample's stamp."""
+    def prepare(self, sample: FootSample) -> Callable[[int], None]:
+        """A function publishing ``sample`` (message built now): ``send(base_ns)``, a load's header stamp
+        being ``base_ns`` + the sample's stamp."""
         if sample.load is None:
-            self.contact[sample.leg].publish(Bool(data=bool(sample.contact)))
-        else:
-            stamp = base_ns + round(sample.stamp * 1e9)
-            self.wrench[sample.leg].publish(bi.wrench_msg(sample.load, stamp, f"{sample.leg.value}_foot"))
+            msg, pub = Bool(data=bool(sample.contact)), self.contact[sample.leg]
+            return lambda base_ns: pub.publish(msg)
+        wrench, offset = bi.wrench_msg(sample.load, 0, f"{sample.leg.value}_foot"), round(sample.stamp * 1e9)
+        publisher = self.wrench[sample.leg]
+
+        def send(base_ns: int) -> None:
+            wrench.header.stamp = bi.time_msg(base_ns + offset)
+            publisher.publish(wrench)
+        return send
 
     def matched(self) -> bool:
         """Every contact publisher has the node's subscription, every output its publisher, and the node
@@ -281,7 +296,7 @@ class BrakeLink:
         pubs = [*self.wrench.values(), *self.contact.values()]
         return (all(p.get_subscription_count() > 0 for p in pubs)
                 and all(s.get_publisher_count() > 0 for s in self.outputs)
-                and all(self.node_inputs.get(p.topic_name, 0) > 0 for p in pubs))
+                and all(bi.matched_inputs(self.summary).get(p.topic_name, 0) > 0 for p in pubs))
 
     def unmatched(self) -> bool:
         """No node is left on the contact topics (the previous process is gone from the graph)."""
@@ -327,15 +342,23 @@ class DdsResult:
     allowance: float  # s added to every `within` over DDS
     exits: tuple[tuple[str, int | None, bool], ...]  # (signal, exit status, both knees locked after it)
     problems: list[str] = field(default_factory=list)  # what failed besides the expectations
+    disturbance: str = ""  # why the timing of this run says little (this process or the node starved)
+    attempts: int = 1  # runs it took (a disturbed failed run is repeated: run_dds' retries)
 
     @property
     def passed(self) -> bool:
         return not self.problems and all(v.dds.passed for v in self.verdicts)
 
+    @property
+    def disturbed(self) -> bool:
+        """This process or the node could not keep time (an overloaded machine): the timing says little."""
+        return bool(self.disturbance)
+
     def report(self) -> str:
         ok = sum(v.dds.passed for v in self.verdicts)
         lines = [f"{'PASS' if self.passed else 'FAIL'} {self.scenario.name}: {ok}/{len(self.verdicts)} "
-                 f"expectations over DDS (within + {self.allowance * 1e3:g} ms) ({self.scenario.source})",
+                 f"expectations over DDS (within + {self.allowance * 1e3:g} ms) ({self.scenario.source})"
+                 + (f", run {self.attempts} times" if self.attempts > 1 else ""),
                  f"  from the triggering message: brake commands {latency_text(self.command_latencies)}; "
                  f"events {latency_text(self.event_latencies)}"]
         for v in self.verdicts:
@@ -345,6 +368,8 @@ class DdsResult:
             lines.append(f"  {'ok  ' if r.passed else 'FAIL'} #{r.expectation.index} "
                          f"{r.expectation.describe()}: {r.detail}{lat}")
         lines += [f"  FAIL {p}" for p in self.problems]
+        if self.disturbed:
+            lines.append(f"  note: {self.disturbance}")
         return "\n".join(lines)
 
     def as_json(self) -> dict[str, Any]:
@@ -360,7 +385,7 @@ class DdsResult:
                 "command_latency_ms": latency_stats(self.command_latencies),
                 "event_latency_ms": latency_stats(self.event_latencies),
                 "exits": [{"signal": s, "status": rc, "locked": locked} for s, rc, locked in self.exits],
-                "problems": self.problems}
+                "problems": self.problems, "disturbance": self.disturbance, "attempts": self.attempts}
 
 
 def percentile(values: Sequence[float], q: float) -> float:
@@ -439,6 +464,7 @@ class ScenarioRun:
         self.exits: list[tuple[str, int | None, bool]] = []
         self.problems: list[str] = []
         self.starts = 0
+        self.node_gap = 0.0  # s: the longest the node's staleness timer was late (its own report)
 
     def start(self, autostart: bool) -> NodeProcess:
         self.link.reset(timeline=self.starts == 0)
@@ -467,15 +493,18 @@ class ScenarioRun:
 
     def stop(self, proc: NodeProcess, sig: signal.Signals) -> None:
         """Stop ``proc`` with ``sig``: it must exit 0 having published both knees locked."""
-        before = dict(self.link.received)
+        link = self.link
+        before = dict(link.received)
         rc = proc.stop(sig)
-        try:
-            wait_for(lambda: all(self.link.received[k] > before[k] for k in ("left", "right")), 2.0,
-                     "the final brake commands")
-            c = self.link.commands()
-            locked = c is not None and c.left is Brake.LOCKED and c.right is Brake.LOCKED
+        try:  # the final commands, then the final summary ("stopping (SIGINT)")
+            wait_for(lambda: all(link.received[k] > before[k] for k in ("left", "right"))
+                     and link.summary.get("lifecycle", "").startswith("stopping"), 2.0, "the final messages")
         except RunnerError:
-            locked = False
+            pass
+        c = link.commands()
+        locked = all(link.received[k] > before[k] for k in ("left", "right")) and c is not None and (
+            c.left is Brake.LOCKED and c.right is Brake.LOCKED)
+        self.node_gap = max(self.node_gap, float(link.summary.get(bi.MAX_TICK_GAP, 0.0)))
         self.exits.append((sig.name, rc, locked))
         if rc != 0 or not locked:
             final = "both knees locked" if locked else "no both-locked command"
@@ -500,23 +529,29 @@ class ScenarioRun:
         end = s.end  # a property that expands the scenario: once
         pub_times: dict[float, float] = {}  # scheduled t -> when its first message went out
         restarts: set[float] = set()
+        late = (0.0, 0.0)
+        # messages built beforehand and no garbage collection while the clock runs: less to do on time
+        plan = [(x.t, link.prepare(x.sample) if isinstance(x, Message) else None) for x in expand(s)
+                if x.t <= end + EPS]
         proc = self.start(autostart=True)
+        gc.disable()
         try:
             initial = link.commands() or SAFE_COMMANDS
             link.recording = True
             clock.run_from(0.0)
-            for x in expand(s):
-                if x.t > end + EPS:
-                    break
-                clock.sleep_until(x.t)
-                if isinstance(x, Message):
-                    pub_times.setdefault(x.t, clock.now() or x.t)
-                    link.publish(x.sample, clock.origin_ns or 0)
-                else:
-                    proc = self.restart(proc, x.t)
-                    restarts.add(x.t)
+            for t, send in plan:
+                clock.sleep_until(t)
+                if send is None:
+                    proc = self.restart(proc, t)
+                    restarts.add(t)
+                    continue
+                now = clock.now() or t
+                pub_times.setdefault(t, now)
+                late = max(late, (now - t, t))
+                send(clock.origin_ns or 0)
             clock.sleep_until(end + TAIL)
         finally:
+            gc.enable()
             link.recording = False
             clock.stop()
             if proc.popen.poll() is None:
@@ -531,13 +566,27 @@ class ScenarioRun:
                                      _brake_changes(observations, initial), pub_times, restarts)
         events = aligned_latencies(_events(pure.observations), _events(observations), pub_times, restarts)
         return DdsResult(s, verdicts, observations, pure, tuple(commands), tuple(events), self.allowance,
-                         tuple(self.exits), self.problems)
+                         tuple(self.exits), self.problems, self.disturbance(late))
+
+    def disturbance(self, late: tuple[float, float]) -> str:
+        """Why this run's timing says little ("": it does not): a process could not keep time."""
+        why = []
+        if late[0] > LATE_LIMIT:
+            why.append(f"messages went out up to {late[0] * 1e3:.0f} ms late (at t={late[1]:g} s)")
+        period = self.scenario.config.stale_timeout / 2
+        if self.node_gap > period + LATE_LIMIT:
+            why.append(f"the node's {period * 1e3:g} ms timer once came after {self.node_gap * 1e3:.0f} ms")
+        return "; ".join(why) + (": this machine was too busy for the schedule" if why else "")
 
 
 def run_dds(scenarios: Sequence[Scenario], node_cmd: Sequence[str] = DEFAULT_NODE_CMD,
             log_dir: Path | None = None, namespace: str = "", allowance: float = DEFAULT_ALLOWANCE,
-            progress: Callable[[DdsResult], None] | None = None) -> list[DdsResult]:
-    """Run each scenario against a fresh node process (in order); logs in ``log_dir`` (default: temp dir)."""
+            progress: Callable[[DdsResult], None] | None = None, retries: int = 1) -> list[DdsResult]:
+    """Run each scenario against a fresh node process (in order); logs in ``log_dir`` (default: temp dir).
+
+    A run that failed while this process could not keep the schedule (:attr:`DdsResult.disturbed`) is
+    repeated, up to ``retries`` times; the result says how many runs it took.
+    """
     if log_dir is None:
         log_dir = Path(tempfile.mkdtemp(prefix="exo-scenario-"))
     log_dir.mkdir(parents=True, exist_ok=True)
@@ -546,7 +595,11 @@ def run_dds(scenarios: Sequence[Scenario], node_cmd: Sequence[str] = DEFAULT_NOD
     results = []
     try:
         for s in scenarios:
-            result = ScenarioRun(link, s, node_cmd, log_dir, allowance).run()
+            for attempt in range(1, retries + 2):
+                result = dataclasses.replace(ScenarioRun(link, s, node_cmd, log_dir, allowance).run(),
+                                             attempts=attempt)
+                if result.passed or not result.disturbed:
+                    break
             results.append(result)
             if progress is not None:
                 progress(result)
