@@ -138,6 +138,8 @@ def replay_config(args: argparse.Namespace) -> ReplayConfig:
                        progress=Progress.ALWAYS if args.progress else Progress.AUTO)
     check(cfg)
     problems = validate_replay_config(cfg)
+    if not cfg.bag.strip():
+        problems.insert(0, "BAG is empty: name a bag directory or an .mcap file.")
     if problems:
         raise PlaybackError(problems[0])
     TopicFilter(tuple(args.topics), tuple(args.exclude_topics), args.regex, args.exclude_regex)

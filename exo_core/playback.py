@@ -95,7 +95,8 @@ class Progress(Enum):
 class ReplayConfig:
     """The replay node's scalar parameters (``topics``, ``exclude_topics``, ``remap``: string arrays)."""
 
-    bag: str = param("", "bag to play: a rosbag2 bag directory (split bags included) or a bare .mcap file")
+    bag: str = param("", "bag to play: a rosbag2 bag directory (split bags included) or a bare .mcap file; "
+                         "empty: the node idles")
     rate: float = param(1.0, "playback rate: bag time advances this many times faster than wall time; "
                              "settable while playing (rosbag2's set_rate)", lo=0.0, lo_open=True)
     loop: bool = param(False, "start again at the beginning of the window when it ends; bag time jumps back")
@@ -126,8 +127,6 @@ class ReplayConfig:
 def validate_replay_config(cfg: ReplayConfig) -> list[str]:
     """Cross-field and text checks of a :class:`ReplayConfig`: one sentence per problem."""
     problems = []
-    if not cfg.bag.strip():
-        problems.append("bag must name a bag directory or an .mcap file (it is empty).")
     for name in ("topics_regex", "exclude_regex"):
         problem = _regex_problem(name, getattr(cfg, name))
         if problem:

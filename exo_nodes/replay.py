@@ -87,6 +87,15 @@ class Replay(Node):
         declare_config(self, ReplayConfig, validator=validate_replay_config)
         cfg = self.cfg = config_from_node(self, ReplayConfig, validator=validate_replay_config)
         arrays = {name: self.string_array(name, doc) for name, doc in ARRAYS.items()}
+        self.player: Player | None = None
+        self.failure: str | None = None
+        self.status = 2  # exit status after a failure
+        if cfg.bag:
+            self.start(cfg, arrays)
+        else:
+            self.get_logger().warning("no bag to play (-p bag:=PATH): idle")
+
+    def start(self, cfg: ReplayConfig, arrays: dict[str, list[str]]) -> None:
         selection = TopicFilter(tuple(arrays["topics"]), tuple(arrays["exclude_topics"]), cfg.topics_regex,
                                 cfg.exclude_regex)
         path = cfg.qos_profile_overrides_path
@@ -110,11 +119,9 @@ class Replay(Node):
         for w in warnings:
             self.get_logger().warning(w)
         self.window = playback_window(self.bag.info.start_ns, cfg)
-        self.player = Player(schedule(self.bag, played, self.window, loop=cfg.loop, delay=cfg.delay),
-                             self.publish, start_ns=self.window.start_ns, rate=cfg.rate,
-                             start_paused=cfg.start_paused, spin_margin=cfg.spin_margin)
-        self.failure: str | None = None
-        self.status = 2  # exit status after a failure
+        player = self.player = Player(schedule(self.bag, played, self.window, loop=cfg.loop, delay=cfg.delay),
+                                      self.publish, start_ns=self.window.start_ns, rate=cfg.rate,
+                                      start_paused=cfg.start_paused, spin_margin=cfg.spin_margin)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         if cfg.clock > 0:
             self.clock_pub = self.create_publisher(ClockMsg, "/clock", CLOCK_QOS)
@@ -123,9 +130,9 @@ class Replay(Node):
         self.progress = cfg.progress is Progress.ALWAYS or auto
         if self.progress:
             self.create_timer(PROGRESS_PERIOD, self.show_progress, clock=steady)
-        for name, action in (("pause", self.player.pause), ("resume", self.player.resume),
-                             ("toggle_paused", self.player.toggle_paused), ("is_paused", lambda: None),
-                             ("play_next", lambda: self.player.play_next(PLAY_NEXT_TIMEOUT))):
+        for name, action in (("pause", player.pause), ("resume", player.resume),
+                             ("toggle_paused", player.toggle_paused), ("is_paused", lambda: None),
+                             ("play_next", lambda: player.play_next(PLAY_NEXT_TIMEOUT))):
             self.create_service(Trigger, f"~/{name}", partial(self.on_control, name, action))
         self.add_post_set_parameters_callback(self.on_parameters)
         self.finished = self.create_guard_condition(self.on_finished)
@@ -188,6 +195,8 @@ class Replay(Node):
         sys.stderr.flush()
 
     def on_exit(self, reason: str) -> None:
+        if self.player is None:
+            return
         self.player.stop()
         self.thread.join(JOIN_TIMEOUT)
         if self.progress:

@@ -119,7 +119,6 @@ def test_bad_regex_is_one_sentence() -> None:
         TopicFilter(exclude_regex="(")
     cfg = ReplayConfig(bag="", topics_regex="[")
     assert validate_replay_config(cfg) == [
-        "bag must name a bag directory or an .mcap file (it is empty).",
         "topics_regex '[' is not a regular expression (unterminated character set at position 0)."]
 
 
