@@ -46,6 +46,8 @@ def add_scenario_parser(sub: Any) -> None:
     r.add_argument("--retries", type=int, default=1, metavar="N",
                    help="repeat a failed run up to N times when this process fell behind the schedule "
                         "(a busy machine), default 1")
+    r.add_argument("--jobs", type=int, default=1, metavar="N",
+                   help="run N scenarios at a time, each under its own namespace (default 1)")
     r.add_argument("--json", action="store_true", help="print one JSON object")
     r.set_defaults(func=cmd_scenario_run)
     p.set_defaults(func=lambda args: p.error("name an action: run"))
@@ -93,7 +95,7 @@ def cmd_scenario_run(args: argparse.Namespace) -> int:
             print(result.report(), flush=True)
 
     results = runner.run_dds(scenarios, node_cmd or runner.DEFAULT_NODE_CMD, args.log_dir, args.namespace,
-                             args.allowance, progress, args.retries)
+                             args.allowance, progress, args.retries, args.jobs)
     commands = [x for r in results for x in r.command_latencies]
     events = [x for r in results for x in r.event_latencies]
     passed = sum(r.passed for r in results)

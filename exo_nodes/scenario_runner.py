@@ -581,28 +581,58 @@ class ScenarioRun:
 
 def run_dds(scenarios: Sequence[Scenario], node_cmd: Sequence[str] = DEFAULT_NODE_CMD,
             log_dir: Path | None = None, namespace: str = "", allowance: float = DEFAULT_ALLOWANCE,
-            progress: Callable[[DdsResult], None] | None = None, retries: int = 1) -> list[DdsResult]:
-    """Run each scenario against a fresh node process (in order); logs in ``log_dir`` (default: temp dir).
+            progress: Callable[[DdsResult], None] | None = None, retries: int = 1,
+            jobs: int = 1) -> list[DdsResult]:
+    """Run each scenario against a fresh node process; the results in the order given.
 
-    A run that failed while this process could not keep the schedule (:attr:`DdsResult.disturbed`) is
-    repeated, up to ``retries`` times; the result says how many runs it took.
+    ``jobs`` > 1 runs that many scenarios at a time, each job under its own namespace
+    (``<namespace>/job<k>``: its node and topics; /diagnostics is shared, told apart by status name),
+    the longest scenarios first. A run that failed while this process or the node could not keep time
+    (:attr:`DdsResult.disturbed`) is repeated, up to ``retries`` times. Logs in ``log_dir`` (default: a
+    temporary directory); ``progress`` is called with each result as it comes.
     """
     if log_dir is None:
         log_dir = Path(tempfile.mkdtemp(prefix="exo-scenario-"))
     log_dir.mkdir(parents=True, exist_ok=True)
     os.environ.setdefault("HOME", str(log_dir))  # rclpy needs a logging directory
-    link = BrakeLink(namespace)
-    results = []
-    try:
-        for s in scenarios:
-            for attempt in range(1, retries + 2):
-                result = dataclasses.replace(ScenarioRun(link, s, node_cmd, log_dir, allowance).run(),
-                                             attempts=attempt)
-                if result.passed or not result.disturbed:
-                    break
-            results.append(result)
-            if progress is not None:
-                progress(result)
-    finally:
-        link.close()
-    return results
+    results: dict[int, DdsResult] = {}
+    order = sorted(range(len(scenarios)), key=lambda i: -scenarios[i].end) if jobs > 1 else list(range(
+        len(scenarios)))
+    lock = threading.Lock()
+    errors: list[BaseException] = []
+
+    def job(ns: str) -> None:
+        link = BrakeLink(ns)
+        try:
+            while True:
+                with lock:
+                    if not order or errors:
+                        return
+                    i = order.pop(0)
+                for attempt in range(1, retries + 2):
+                    result = dataclasses.replace(ScenarioRun(link, scenarios[i], node_cmd, log_dir,
+                                                             allowance).run(), attempts=attempt)
+                    if result.passed or not result.disturbed:
+                        break
+                with lock:
+                    results[i] = result
+                    if progress is not None:
+                        progress(result)
+        except BaseException as exc:  # noqa: B036 - re-raised in the calling thread
+            with lock:
+                errors.append(exc)
+        finally:
+            link.close()
+
+    if jobs <= 1:
+        job(namespace)
+    else:
+        threads = [threading.Thread(target=job, args=(f"{namespace.rstrip('/')}/job{k}",), name=f"job{k}")
+                   for k in range(jobs)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+    if errors:
+        raise errors[0]
+    return [results[i] for i in range(len(scenarios))]
