@@ -1,0 +1,170 @@
+"""The brake_logic node in its own process over real DDS: walking, signals, latching, lifecycle, faults."""
+
+from __future__ import annotations
+
+import math
+import signal
+import sys
+from pathlib import Path
+
+import pytest
+from _brake_client import BrakeClient
+from _harness import DISCOVERY_TIMEOUT, Processes, stop, wait_for
+from diagnostic_msgs.msg import DiagnosticStatus
+from lifecycle_msgs.msg import Transition
+from lifecycle_msgs.srv import ChangeState
+
+from exo_core.brake import Brake, Leg, Phase
+from exo_core.scenario import load_scenario
+from exo_nodes import brake_interface as bi
+from exo_nodes.scenario_runner import run_dds
+
+ROOT = Path(__file__).resolve().parents[2]
+LOCKED, UNLOCKED = Brake.LOCKED, Brake.UNLOCKED
+SINGLE_LEFT = {Leg.LEFT: 700.0, Leg.RIGHT: 0.0}  # left single support: the right (swing) knee may be free
+
+
+def is_event(kind: str, fault: str | None = None):
+    return lambda v: v["kind"] == kind and (fault is None or v["fault"] == fault)
+
+
+def change_state(client: BrakeClient, transition: int) -> None:
+    srv = client.node.create_client(ChangeState, "/brake_logic/change_state")
+    assert srv.wait_for_service(timeout_sec=DISCOVERY_TIMEOUT)
+    future = srv.call_async(ChangeState.Request(transition=Transition(id=transition)))
+    wait_for(future.done, DISCOVERY_TIMEOUT, f"transition {transition}")
+    assert future.result().success
+
+
+def left_single_support(ros, processes: Processes, *args: str, via: str = "module",
+                        name: str = "brake_logic") -> tuple[BrakeClient, object]:
+    """A node fed left single support (after its start-up recovery: right knee free), and the client."""
+    client = BrakeClient(ros, f"client_of_{name}")
+    client.loads = dict(SINGLE_LEFT)
+    proc = processes.node("brake_logic", "-p", "autostart:=true", *args, via=via, name=name)
+    return client, proc
+
+
+def test_follows_a_walking_scenario_as_the_core_does(tmp_path: Path, ros_domain: int) -> None:
+    result, = run_dds([load_scenario(ROOT / "scenarios" / "walk_100.yaml")], log_dir=tmp_path, retries=2)
+    assert result.passed, result.report()
+    # the same events, in the same order, as the pure core on the same messages (after the start-up)
+    pure = [(e.kind, e.leg, e.fault) for o in result.pure.observations for e in o.events if e.time > 0]
+    dds = [(e.kind, e.leg, e.fault) for o in result.observations for e in o.events]
+    assert dds == pure
+    assert result.exits == (("SIGINT", 0, True),)
+    assert max(result.command_latencies) < 0.05, result.report()
+
+
+@pytest.mark.parametrize("sig, via", [(signal.SIGINT, "module"), (signal.SIGTERM, "launcher"),
+                                      (signal.SIGTERM, "cli")],
+                         ids=["SIGINT-module", "SIGTERM-ros2-run-launcher", "SIGTERM-exo-run"])
+def test_signal_publishes_both_locked_then_exits_0(ros, processes: Processes, monkeypatch: pytest.MonkeyPatch,
+                                                   sig: signal.Signals, via: str) -> None:
+    monkeypatch.setenv("AMENT_PREFIX_PATH", sys.prefix)  # `ros2 run`'s lookup, for via="launcher"
+    client, proc = left_single_support(ros, processes, via=via)
+    with client.feeding():
+        client.ready(proc)
+        client.wait_commands(LOCKED, UNLOCKED, Phase.LEFT_STANCE)
+        before = {leg: len(client.brakes[leg].messages) for leg in Leg}
+        report = stop(proc, sig)
+        assert report.clean and report.signals == [sig.name], str(report)
+        final = {leg: bi.brake_of(client.brakes[leg].wait(before[leg] + 1)[-1]) for leg in Leg}
+    assert final == {Leg.LEFT: LOCKED, Leg.RIGHT: LOCKED}  # sent after the signal, before the exit
+    assert client.phase.messages[-1].data == Phase.SAFE.value
+    _, status = client.wait_status(bi.SUMMARY, lambda v: v["lifecycle"] == f"stopping ({sig.name})")
+    assert bi.status_values(status)["right"] == "locked"
+
+
+def test_late_joiner_gets_the_latched_state(ros, processes: Processes) -> None:
+    client, proc = left_single_support(ros, processes)
+    with client.feeding():
+        client.ready(proc)
+        client.wait_commands(LOCKED, UNLOCKED, Phase.LEFT_STANCE)
+        late = BrakeClient(ros, "late_joiner")
+        late.ready(proc, inputs=False)
+        assert late.commands() == (LOCKED, UNLOCKED, Phase.LEFT_STANCE)
+        assert [len(late.brakes[leg].messages) for leg in Leg] == [1, 1]  # the latched sample, nothing older
+
+
+def test_restart_mid_single_support_locks_until_a_consistent_pattern(ros, processes: Processes) -> None:
+    client, first = left_single_support(ros, processes)
+    with client.feeding():
+        client.ready(first)
+        client.wait_commands(LOCKED, UNLOCKED, Phase.LEFT_STANCE)
+        n = len(client.brakes[Leg.RIGHT].messages)
+        assert stop(first, signal.SIGTERM).clean
+        assert bi.brake_of(client.brakes[Leg.RIGHT].wait(n + 1)[-1]) is LOCKED  # the dying node's last word
+        k = len(client.diagnostics.messages)
+        second = processes.node("brake_logic", "-p", "autostart:=true", name="brake_logic_again")
+        # the new node's first (latched) command is both locked; the right knee is free again only with the
+        # recovery, in the same step, and only after the restart and stale faults of a node without data
+        client.wait_commands(LOCKED, UNLOCKED, Phase.LEFT_STANCE)
+        new_right = [bi.brake_of(m) for m in client.brakes[Leg.RIGHT].messages[n + 1:]]
+        assert new_right == [LOCKED, UNLOCKED], new_right
+        i, unlock = client.wait_status(bi.EVENT, is_event("unlock"), after=k)
+        recovered = next(s for s in client.diagnostics.messages[i].status
+                         if bi.status_values(s)["kind"] == "recovered")
+        assert bi.status_values(recovered)["count.restart"] == "1" and "after restart" in recovered.message
+        assert bi.status_values(unlock)["leg"] == "right"
+        assert stop(second).clean
+
+
+def test_lifecycle_states_other_than_active_command_both_locked(ros, processes: Processes) -> None:
+    client = BrakeClient(ros)
+    client.loads = dict(SINGLE_LEFT)
+    proc = processes.node("brake_logic")  # no autostart: unconfigured
+    with client.feeding():
+        client.ready(proc, inputs=False)
+        assert client.commands() == (LOCKED, LOCKED, Phase.SAFE)
+        change_state(client, Transition.TRANSITION_CONFIGURE)
+        client.ready(proc)  # inactive, subscribed, fed: input ignored; two summaries later still locked
+        i, _ = client.wait_status(bi.SUMMARY, lambda v: v["lifecycle"] == "inactive")
+        client.wait_status(bi.SUMMARY, lambda v: v["lifecycle"] == "inactive", after=i + 1)
+        assert client.commands() == (LOCKED, LOCKED, Phase.SAFE)
+        assert all(m.data for leg in Leg for m in client.brakes[leg].messages)  # never unlocked so far
+        for _ in (1, 2):  # activation = a restart: safe until recovery_time of a consistent pattern
+            k = len(client.diagnostics.messages)
+            change_state(client, Transition.TRANSITION_ACTIVATE)
+            client.wait_status(bi.EVENT, is_event("fault", "restart"), after=k)
+            client.wait_commands(LOCKED, UNLOCKED, Phase.LEFT_STANCE)
+            i, _ = client.wait_status(bi.EVENT, is_event("unlock"), after=k)
+            step = client.diagnostics.messages[i].status
+            assert any(bi.status_values(s)["kind"] == "recovered" for s in step)
+            change_state(client, Transition.TRANSITION_DEACTIVATE)
+            client.wait_commands(LOCKED, LOCKED, Phase.SAFE)
+        change_state(client, Transition.TRANSITION_CLEANUP)  # unconfigured again
+        client.wait_status(bi.SUMMARY, lambda v: v["lifecycle"] == "unconfigured")
+        assert client.commands() == (LOCKED, LOCKED, Phase.SAFE)
+    assert stop(proc).clean
+
+
+@pytest.mark.parametrize("override, sentence", [
+    ("load_off:=150.0", "load_off must be below load_on (100 N) for the hysteresis, got 150 N."),
+    ("debounce:=-1.0", "debounce must be in [0, 0.2] s, got -1.0."),
+    ("load_on:=heavy", "load_on must be a number ((0, 5000] N), got 'heavy'."),
+])
+def test_bad_parameter_is_one_line_and_exit_2(processes: Processes, override: str, sentence: str) -> None:
+    proc = processes.node("brake_logic", "-p", "autostart:=true", "-p", override, name="bad_parameter")
+    assert proc.popen.wait(DISCOVERY_TIMEOUT) == 2
+    err = proc.stderr()
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].endswith(f": error: {sentence}"), err
+
+
+def test_nan_load_is_a_fault_on_diagnostics(ros, processes: Processes) -> None:
+    client = BrakeClient(ros)  # standing: both feet loaded
+    proc = processes.node("brake_logic", "-p", "autostart:=true")
+    with client.feeding():
+        client.ready(proc)
+        client.wait_commands(LOCKED, LOCKED, Phase.DOUBLE_SUPPORT)
+        k = len(client.diagnostics.messages)
+        client.injected.append((Leg.LEFT, math.nan))
+        _, status = client.wait_status(bi.EVENT, is_event("fault", "non_finite"), after=k)
+        values = bi.status_values(status)
+        assert status.level == DiagnosticStatus.ERROR and status.message == "left foot: load is nan."
+        assert status.hardware_id == bi.HARDWARE_ID
+        assert {k: values[k] for k in ("leg", "phase", "left", "right", "count.non_finite")} == {
+            "leg": "left", "phase": "safe", "left": "locked", "right": "locked", "count.non_finite": "1"}
+        client.wait_commands(LOCKED, LOCKED, Phase.DOUBLE_SUPPORT)  # recovers on the valid samples
+    assert stop(proc).clean
