@@ -90,6 +90,8 @@ def add_bag_parsers(sub: Any) -> None:
                    help="skip topics whose message package is not installed (a warning) instead of failing")
     p.add_argument("--allow-truncated", action="store_true",
                    help="play the intact part of a truncated bag instead of refusing it")
+    p.add_argument("--realtime-priority", type=int, default=0, metavar="PRIO",
+                   help="run the timing loop with SCHED_FIFO at PRIO (1-99; needs the permission)")
     p.add_argument("--ros-args", dest="ros_args", nargs=argparse.REMAINDER, default=[],
                    help="ROS arguments for the replay node (e.g. -r __node:=player)")
     p.set_defaults(func=cmd_replay)
@@ -135,7 +137,8 @@ def replay_config(args: argparse.Namespace) -> ReplayConfig:
                        start_paused=args.start_paused, clock=args.clock,
                        qos_profile_overrides_path=args.qos_profile_overrides_path,
                        skip_unknown_types=args.skip_unknown_types, allow_truncated=args.allow_truncated,
-                       progress=Progress.ALWAYS if args.progress else Progress.AUTO)
+                       progress=Progress.ALWAYS if args.progress else Progress.AUTO,
+                       realtime_priority=args.realtime_priority)
     check(cfg)
     problems = validate_replay_config(cfg)
     if not cfg.bag.strip():

@@ -34,8 +34,11 @@ before each message's due time and busy-waits the rest, and records the lateness
 
 from __future__ import annotations
 
+import ctypes
 import math
+import os
 import re
+import sys
 import threading
 import time
 from array import array
@@ -55,6 +58,7 @@ __all__ = [
     "LatenessStats",
     "LoopStart",
     "PlayClock",
+    "PRELOAD_BYTES",
     "PlaybackError",
     "Player",
     "Progress",
@@ -71,6 +75,7 @@ __all__ = [
     "plan_topics",
     "playback_window",
     "progress_line",
+    "prepare_timing_thread",
     "schedule",
     "validate_replay_config",
 ]
@@ -119,8 +124,10 @@ class ReplayConfig:
                                          "refusing it")
     progress: Progress = param(Progress.AUTO, "progress line on stderr: auto (when stderr is a terminal), "
                                               "always or never")
-    spin_margin: float = param(0.002, "busy-wait this long before each due time instead of sleeping",
+    spin_margin: float = param(0.0003, "busy-wait this long before each due time instead of sleeping",
                                "s", lo=0.0, hi=0.1)
+    realtime_priority: int = param(0, "run the timing loop with SCHED_FIFO at this priority (needs "
+                                      "CAP_SYS_NICE or an rtprio limit); 0: normal scheduling", lo=0, hi=99)
     stats_file: str = param("", "write the lateness statistics (JSON) here at exit; empty: none")
 
 
@@ -446,11 +453,10 @@ class LoopStart:
     delay_ns: int
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class Item:
-    """One message to publish: pass ``loop``, ``index`` within the pass, log time, topics, CDR bytes."""
+    """One message to publish: ``index`` within its pass, log time, topics, CDR bytes."""
 
-    loop: int
     index: int
     time_ns: int
     topic: str  # recorded name
@@ -459,27 +465,51 @@ class Item:
 
 
 Event = LoopStart | Item
+PRELOAD_BYTES = 64 * 2**20
 
 
 def schedule(bag: RecordSource, plans: Sequence[TopicPlan], window: Window, *, loop: bool = False,
-             delay: float = 0.0) -> Iterator[Event]:
+             delay: float = 0.0, preload_bytes: int = PRELOAD_BYTES) -> Iterator[Event]:
     """A playback's events: a :class:`LoopStart` before each pass, then its :class:`Item` in log-time order.
 
-    With ``loop`` the passes repeat forever (a window holding no message plays once).
+    With ``loop`` the passes repeat forever (a window holding no message plays once). Each pass is read
+    before its LoopStart, up to ``preload_bytes`` of message data, and the rest while it plays; a pass that
+    fits is kept and played from memory in later loops. So the bag is not read between the publishes of
+    a bag that fits, and reading never delays the first messages of a pass.
     """
     outputs = {p.topic: p.output for p in plans}
     delay_ns = round(delay * 1e9)
     end = None if window.until_ns < 0 else window.until_ns + 1
+
+    def read() -> Iterator[Item]:
+        if not outputs or window.until_ns == 0:
+            return
+        for n, r in enumerate(bag.records(list(outputs), start_ns=window.start_ns, end_ns=end)):
+            if window.stops_at(r.log_time_ns):
+                return
+            yield Item(n, r.log_time_ns, r.topic, outputs[r.topic], r.data)
+
+    kept: list[Item] | None = None
     n_loop = 0
     while True:
-        yield LoopStart(n_loop, window.start_ns, delay_ns)
-        n = 0
-        if outputs and window.until_ns != 0:
-            for r in bag.records(list(outputs), start_ns=window.start_ns, end_ns=end):
-                if window.stops_at(r.log_time_ns):
+        rest: Iterator[Item] = iter(())
+        if kept is not None:
+            head = kept
+        else:
+            rest, head, size = read(), [], 0
+            for it in rest:
+                head.append(it)
+                size += len(it.data)
+                if size >= preload_bytes:
                     break
-                yield Item(n_loop, n, r.log_time_ns, r.topic, outputs[r.topic], r.data)
-                n += 1
+            else:
+                kept = head
+        yield LoopStart(n_loop, window.start_ns, delay_ns)
+        yield from head
+        n = len(head)
+        for it in rest:
+            yield it
+            n += 1
         if not loop or n == 0:
             return
         n_loop += 1
@@ -798,3 +828,31 @@ def progress_line(player: Player, window_start_ns: int, end_ns: int) -> str:
     total = max(0, end_ns - window_start_ns) / 1e9
     return (f"[{player.status()}]  Bag Time {t}  Duration {pos:.3f}/{total:.3f}  Pass {player.loop + 1}  "
             f"Rate {player.rate:g}  Published {player.published}")
+
+
+_PR_SET_TIMERSLACK = 29
+TIMER_SLACK_NS = 1000  # instead of Linux's default 50 us: sleeps end closer to their deadline
+
+
+def prepare_timing_thread(realtime_priority: int = 0) -> list[str]:
+    """Tune the calling thread for the timing loop; returns warnings (one sentence each).
+
+    On Linux the thread's timer slack is set to 1 us, and with ``realtime_priority`` > 0 it is moved to
+    SCHED_FIFO at that priority: under CPU contention a normally scheduled thread can wait several
+    milliseconds for a core after its sleep ends (see bench/bench_replay.py); a SCHED_FIFO thread preempts
+    normal ones at once. Without the permission the thread keeps normal scheduling (a warning).
+    """
+    warnings = []
+    if sys.platform.startswith("linux"):
+        try:
+            ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_TIMERSLACK, TIMER_SLACK_NS, 0, 0, 0)
+        except (OSError, AttributeError):
+            pass
+    if realtime_priority > 0:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(realtime_priority))
+        except (OSError, AttributeError) as exc:
+            reason = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+            warnings.append(f"realtime_priority {realtime_priority}: SCHED_FIFO refused ({reason}); the "
+                            "timing loop runs with normal scheduling.")
+    return warnings

@@ -44,6 +44,7 @@ from exo_core.playback import (
     parse_remaps,
     plan_topics,
     playback_window,
+    prepare_timing_thread,
     progress_line,
     schedule,
     validate_replay_config,
@@ -155,6 +156,8 @@ class Replay(Node):
 
     def play(self) -> None:
         try:
+            for w in prepare_timing_thread(self.cfg.realtime_priority):
+                self.get_logger().warning(w)
             self.player.run()
         except ExoError as exc:
             self.failure = str(exc)

@@ -184,8 +184,18 @@ def test_loop_repeats_the_window_with_a_jump_back_before_each_pass(bag: Any) -> 
     assert first[0] == LoopStart(0, T0 + 20 * MS, 250_000_000)
     assert first[4] == LoopStart(1, T0 + 20 * MS, 250_000_000)
     assert first[8] == LoopStart(2, T0 + 20 * MS, 250_000_000)
-    times = [(e.loop, e.index, (e.time_ns - T0) // MS) for e in first if isinstance(e, Item)]
-    assert times == [(0, 0, 20), (0, 1, 30), (0, 2, 40), (1, 0, 20), (1, 1, 30), (1, 2, 40)]
+    times = [(e.index, (e.time_ns - T0) // MS) for e in first if isinstance(e, Item)]
+    assert times == [(0, 20), (1, 30), (2, 40), (0, 20), (1, 30), (2, 40)]
+
+
+@pytest.mark.parametrize("preload", [0, 100, 10**9])
+def test_preloading_does_not_change_the_schedule(bag: Any, preload: int) -> None:
+    plans, _ = plan_topics(bag.info.topics)
+    window = playback_window(bag.info.start_ns, ReplayConfig())
+    events = schedule(bag, plans, window, loop=True, preload_bytes=preload)
+    got = [next(events) for _ in range(3 * 16)]
+    one = [LoopStart(0, T0, 0), *items(schedule(bag, plans, window))]
+    assert got == [*one, LoopStart(1, T0, 0), *one[1:], LoopStart(2, T0, 0), *one[1:]]
 
 
 def test_loop_over_an_empty_window_plays_once(bag: Any) -> None:
@@ -238,7 +248,8 @@ class Recorder:
 
     def __call__(self, item: Item) -> None:
         assert self.player is not None
-        self.log.append((item.loop, item.output, item.time_ns, self.player.clock.now(self.player._now())))
+        p = self.player
+        self.log.append((p.loop, item.output, item.time_ns, p.clock.now(p._now())))
         self.event.set()
 
 
@@ -334,7 +345,7 @@ def test_a_publish_error_ends_the_run() -> None:
     def fail(item: Item) -> None:
         raise RuntimeError("boom")
 
-    events = [LoopStart(0, T0, 0), Item(0, 0, T0, "/a", "/a", b"")]
+    events = [LoopStart(0, T0, 0), Item(0, T0, "/a", "/a", b"")]
     player = Player(events, fail, start_ns=T0)
     with pytest.raises(RuntimeError, match="boom"):
         player.run()
