@@ -342,12 +342,29 @@ class DdsResult:
     allowance: float  # s added to every `within` over DDS
     exits: tuple[tuple[str, int | None, bool], ...]  # (signal, exit status, both knees locked after it)
     problems: list[str] = field(default_factory=list)  # what failed besides the expectations
-    disturbance: str = ""  # why the timing of this run says little (this process or the node starved)
+    late: tuple[float, float] = (0.0, 0.0)  # s: the most a message went out after its time, and that time
+    node_gap: float = 0.0  # s: the longest gap between the node's staleness ticks (its own report)
     attempts: int = 1  # runs it took (a disturbed failed run is repeated: run_dds' retries)
 
     @property
     def passed(self) -> bool:
         return not self.problems and all(v.dds.passed for v in self.verdicts)
+
+    @property
+    def runner_late(self) -> bool:
+        """This process published a message more than LATE_LIMIT after its time."""
+        return self.late[0] > LATE_LIMIT
+
+    @property
+    def disturbance(self) -> str:
+        """Why this run's timing says little ("": it does not): this process or the node fell behind."""
+        why = []
+        if self.runner_late:
+            why.append(f"messages went out up to {self.late[0] * 1e3:.0f} ms late (at t={self.late[1]:g} s)")
+        period = self.scenario.config.stale_timeout / 2
+        if self.node_gap > period + LATE_LIMIT:
+            why.append(f"the node's {period * 1e3:g} ms timer once came after {self.node_gap * 1e3:.0f} ms")
+        return "; ".join(why) + (": this machine was too busy for the schedule" if why else "")
 
     @property
     def disturbed(self) -> bool:
@@ -366,7 +383,7 @@ class DdsResult:
             lat = "" if r.latency is None else f" [{r.latency * 1e3:.1f} ms after t" + (
                 "" if v.transport is None else f"; message to output {v.transport * 1e3:.2f} ms") + "]"
             lines.append(f"  {'ok  ' if r.passed else 'FAIL'} #{r.expectation.index} "
-                         f"{r.expectation.describe()}: {r.detail}{lat}")
+                         f"{v.pure.expectation.describe()}: {r.detail}{lat}")
         lines += [f"  FAIL {p}" for p in self.problems]
         if self.disturbed:
             lines.append(f"  note: {self.disturbance}")
@@ -375,7 +392,7 @@ class DdsResult:
     def as_json(self) -> dict[str, Any]:
         def ms(x: float | None) -> float | None:
             return None if x is None else round(x * 1e3, 3)
-        expectations = [{"index": v.dds.expectation.index, "expectation": v.dds.expectation.describe(),
+        expectations = [{"index": v.dds.expectation.index, "expectation": v.pure.expectation.describe(),
                          "passed": v.dds.passed, "detail": v.dds.detail, "latency_ms": ms(v.dds.latency),
                          "core_latency_ms": ms(v.pure.latency), "transport_ms": ms(v.transport)}
                         for v in self.verdicts]
@@ -385,7 +402,9 @@ class DdsResult:
                 "command_latency_ms": latency_stats(self.command_latencies),
                 "event_latency_ms": latency_stats(self.event_latencies),
                 "exits": [{"signal": s, "status": rc, "locked": locked} for s, rc, locked in self.exits],
-                "problems": self.problems, "disturbance": self.disturbance, "attempts": self.attempts}
+                "problems": self.problems, "disturbance": self.disturbance,
+                "late_ms": round(self.late[0] * 1e3, 3), "node_tick_gap_ms": round(self.node_gap * 1e3, 3),
+                "attempts": self.attempts}
 
 
 def percentile(values: Sequence[float], q: float) -> float:
@@ -566,17 +585,7 @@ class ScenarioRun:
                                      _brake_changes(observations, initial), pub_times, restarts)
         events = aligned_latencies(_events(pure.observations), _events(observations), pub_times, restarts)
         return DdsResult(s, verdicts, observations, pure, tuple(commands), tuple(events), self.allowance,
-                         tuple(self.exits), self.problems, self.disturbance(late))
-
-    def disturbance(self, late: tuple[float, float]) -> str:
-        """Why this run's timing says little ("": it does not): a process could not keep time."""
-        why = []
-        if late[0] > LATE_LIMIT:
-            why.append(f"messages went out up to {late[0] * 1e3:.0f} ms late (at t={late[1]:g} s)")
-        period = self.scenario.config.stale_timeout / 2
-        if self.node_gap > period + LATE_LIMIT:
-            why.append(f"the node's {period * 1e3:g} ms timer once came after {self.node_gap * 1e3:.0f} ms")
-        return "; ".join(why) + (": this machine was too busy for the schedule" if why else "")
+                         tuple(self.exits), self.problems, late, self.node_gap)
 
 
 def run_dds(scenarios: Sequence[Scenario], node_cmd: Sequence[str] = DEFAULT_NODE_CMD,

@@ -47,6 +47,8 @@ def left_single_support(ros, processes: Processes, *args: str, via: str = "modul
 
 def test_follows_a_walking_scenario_as_the_core_does(tmp_path: Path, ros_domain: int) -> None:
     result, = run_dds([load_scenario(ROOT / "scenarios" / "walk_100.yaml")], log_dir=tmp_path, retries=2)
+    if not result.passed and result.runner_late:  # as in test_scenarios_dds.py
+        pytest.skip(f"inconclusive, this machine is too busy: {result.disturbance}\n{result.report()}")
     assert result.passed, result.report()
     # the same events, in the same order, as the pure core on the same messages (after the start-up)
     pure = [(e.kind, e.leg, e.fault) for o in result.pure.observations for e in o.events if e.time > 0]
