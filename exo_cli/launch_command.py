@@ -40,6 +40,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from functools import partial
 from pathlib import Path
 from typing import IO, Any
 
@@ -57,6 +58,15 @@ DEBOUNCE = 0.002  # s: the brake logic's debounce for the simulated contacts (mo
 DOMAINS = range(201, 233)  # outside the tests' 100-200; Fast DDS accepts up to 232
 STOP_TIMEOUT = 5.0  # s after SIGINT before SIGTERM, and after SIGTERM before SIGKILL
 READY_TIMEOUT = 30.0  # s of wall time for the nodes to start and match
+#: Niceness of the monitor: under CPU load the control loop (brake logic, plant) goes first; the monitor's
+#: 1000-deep readers absorb its lag (what it still misses, it counts). Measured on this machine under
+#: load from other processes: the brake logic starved for ~0.1 s saw its contacts stale and locked the
+#: swing knee (a fall).
+NICENESS = {"energy_monitor": 5}
+#: The plant's standing time before the first step (its default 1 s leaves the brake logic's restart
+#: recovery, 0.5 s of consistent contacts, little margin when the nodes start under load); a --params
+#: file may change it. Standing costs no energy, so the steps are those of closed_loop.simulate.
+STAND_TIME = 2.0
 _domain_lock: IO[str] | None = None
 
 
@@ -164,7 +174,8 @@ def node_commands(opts: Options) -> dict[str, list[str]]:
     """Each node's command line, in start order (the monitor first: it must hear the whole walk).
 
     Later ROS arguments win (rcl): the defaults a ``--params`` file may change come before it (the brake
-    logic's debounce, the monitor's summary period), the launch's own settings after it (``use_sim_time``,
+    logic's debounce, the plant's standing time, the monitor's summary period), the launch's own settings
+    after it (``use_sim_time``,
     ``exo``, ``steps``, ``paused``, the real-time factor, ``--brake-delay``, ``--bag``, ``autostart``).
     """
     def ros(defaults: list[str], own: list[str]) -> list[str]:
@@ -181,7 +192,7 @@ def node_commands(opts: Options) -> dict[str, list[str]]:
     nodes = {"energy_monitor": ros(["summary_period:=0.25"], bag), "planner": ros([], [exo])}
     if opts.exo:
         nodes["brake_logic"] = ros([f"debounce:={DEBOUNCE!r}"], ["autostart:=true"])
-    nodes["plant"] = ros([], plant)
+    nodes["plant"] = ros([f"stand_time:={STAND_TIME!r}"], plant)
     return {name: [sys.executable, "-m", f"exo_nodes.{name}", *args] for name, args in nodes.items()}
 
 
@@ -216,6 +227,7 @@ class Seen:
     monitor_message: str = ""
     fall: str | None = None
     plant_summary: str = ""
+    brake_faults: list[str] = field(default_factory=list)  # "<fault> at <t> s: <reason>", restarts excluded
 
 
 class Watcher:
@@ -269,7 +281,11 @@ class Watcher:
             for status in msg.status:
                 who, _, kind = status.name.partition(": ")
                 values = status_values(status)
-                if who.endswith("energy_monitor") and kind == "summary":
+                if who.endswith("brake_logic") and kind == "event" and values.get("fault") not in (
+                        None, "none", "restart"):
+                    t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+                    s.brake_faults.append(f"{values['fault']} at {t:.3f} s: {status.message}")
+                elif who.endswith("energy_monitor") and kind == "summary":
                     s.monitor, s.monitor_message = values, status.message
                 elif who.endswith("plant"):
                     if kind == "step":
@@ -330,14 +346,33 @@ class Proc:
         return "\n".join(text.strip().splitlines()[-lines:])
 
 
+def _child_setup(niceness: int) -> None:
+    """In each node process before exec: SIGTERM when this command dies (Linux ``PR_SET_PDEATHSIG``), so
+    no node outlives a killed launch (the nodes run in a session of their own, so a Ctrl-C reaches this
+    command only, which stops them in order: the monitor last, so the bag gets everything); and the
+    node's :data:`NICENESS`."""
+    import ctypes
+
+    ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM, 0, 0, 0)  # PR_SET_PDEATHSIG = 1
+    if niceness:
+        os.nice(niceness)
+
+
 def start(commands: dict[str, list[str]], env: dict[str, str], log_dir: Path) -> dict[str, Proc]:
+    """Start the nodes (before this process has threads: the child setup runs between fork and exec)."""
     procs = {}
     for name, argv in commands.items():
         log = log_dir / f"{name}.log"
         with open(log, "wb") as f:
-            procs[name] = Proc(name, subprocess.Popen(argv, stdout=f, stderr=subprocess.STDOUT,
-                                                      stdin=subprocess.DEVNULL, env=env), log)
+            popen = subprocess.Popen(argv, stdout=f, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                     env=env, start_new_session=True,
+                                     preexec_fn=partial(_child_setup, NICENESS.get(name, 0)))
+            procs[name] = Proc(name, popen, log)
     return procs
+
+
+def _terminate(signum: int, frame: Any) -> None:
+    raise KeyboardInterrupt  # SIGTERM to this command: stop the nodes as for a Ctrl-C
 
 
 def stop_all(procs: list[Proc]) -> list[str]:
@@ -402,7 +437,7 @@ def reference(opts: Options) -> Reference:
     """The plans and the other walker's closed loop for the gait and plant of the run (``--params``)."""
     plant_values = node_parameters(opts.params, "plant")
     request = config_of(GaitRequest, plant_values)
-    plant_cfg = config_of(PlantConfig, plant_values)
+    plant_cfg = config_of(PlantConfig, {"stand_time": STAND_TIME, **plant_values})  # as node_commands
     if opts.brake_delay is not None:
         plant_cfg = replace(plant_cfg, brake_delay=opts.brake_delay)
     run = config_of(PlantRunConfig, plant_values)
@@ -437,8 +472,21 @@ def cmd_launch(args: argparse.Namespace) -> int:
     if opts.exo:
         say(f"brake logic debounce {DEBOUNCE:g} s (noise-free simulated contacts); with its 20 ms default "
             "the walker falls: the trailing knee is freed too late to push off")
-    watcher = Watcher()
-    procs = start(node_commands(opts), dict(os.environ), log_dir)
+    previous = signal.signal(signal.SIGTERM, _terminate)
+    try:
+        procs = start(node_commands(opts), dict(os.environ), log_dir)
+        return run(opts, procs, log_dir)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def run(opts: Options, procs: dict[str, Proc], log_dir: Path) -> int:
+    """Watch the started nodes through the walk, stop them, report (module docstring)."""
+    try:
+        watcher = Watcher()
+    except BaseException:
+        stop_all(list(procs.values()))
+        raise
     order = [procs[n] for n in ("plant", "brake_logic", "planner") if n in procs]
     outcome, why = "ok", ""
     t0 = time.monotonic()
@@ -499,6 +547,7 @@ def report(opts: Options, seen: Seen, outcome: str, why: str, wall: float, probl
     monitor = {k: v for k, v in seen.monitor.items() if not k.startswith("publishers.")}
     doc: dict[str, Any] = {"case": "exo" if opts.exo else "alone", "outcome": outcome, "reason": why or None,
                            "steps": rows, "W_mean": _num(mean), "wall_time": wall, "problems": problems,
+                           "brake_faults": seen.brake_faults,
                            "monitor": monitor, "bag": str(opts.bag) if opts.bag else None,
                            "logs": str(log_dir)}
     if ref is not None:
@@ -541,8 +590,13 @@ def print_table(doc: dict[str, Any], monitor: str) -> None:
               + (f" (fell: {o['fallen']})" if o["fallen"] else "") + f"; planned {o['W_planned']:.2f} J")
         print(f"economy (W_alone - W_exo) / W_alone: {100 * doc['economy']:.1f} % walked, "
               f"{100 * doc['economy_planned']:.1f} % planned")
+    for fault in doc["brake_faults"]:
+        print(f"brake logic fault: {fault}")
     if doc["outcome"] == "fell":
         print(f"FELL after {len(rows)} steps: {doc['reason']}")
+    if any(f.startswith("stale") for f in doc["brake_faults"]):
+        print("(stale contacts in a simulation mean the host starved the brake logic of CPU: the run was "
+              "disturbed; retry on a quieter machine or with a lower --real-time-factor)")
     if doc["bag"]:
         print(f"bag: {doc['bag']}")
 
