@@ -1,14 +1,16 @@
 """Run brake scenarios (``exo_core.scenario``) against a live ``brake_logic`` node over DDS.
 
 For each scenario :func:`run_dds` starts the node as a separate process (``-p autostart:=true`` and the
-scenario's ``config:`` as ``-p`` parameters), waits until every topic is matched and the node's latched
-outputs are in, then publishes :func:`~exo_core.scenario.expand`'s messages from this process at
-``start + t`` (wrench header stamp = a base + ``sample.stamp``; a boolean contact carries no stamp, the
-node stamps it on receipt) and records what the node outputs, at scenario time of receipt, as
-:class:`~exo_core.scenario.Observation` s: one per received brake, phase or event message, with the
-commands made of the latest of the three latched topics and the events decoded from ``/diagnostics``.
-:func:`~exo_core.scenario.check_expectations` judges them, with the node's latched state at the start
-as the initial state (what the node did before the start is not part of the scenario).
+scenario's ``config:`` as ``-p`` parameters), waits until every topic is matched on both sides (the
+node's /diagnostics summary says it has our publishers) and its latched outputs are in, then publishes
+:func:`~exo_core.scenario.expand`'s messages from this process at ``start + t`` (wrench header stamp =
+a base + ``sample.stamp``; a boolean contact carries no stamp, the node stamps it on receipt) and
+records what the node outputs, at the scenario time of the middleware's receive timestamp (this
+process's executor delay is not the node's), as :class:`~exo_core.scenario.Observation` s: one per
+received brake, phase or event message, with the commands made of the latest of the three latched
+topics and the events decoded from ``/diagnostics``. :func:`~exo_core.scenario.check_expectations`
+judges them, with the node's latched state at the start as the initial state (what the node did before
+the start is not part of the scenario).
 
 A ``restart`` stops the scenario clock at its time t: the running node gets SIGTERM (it must exit 0
 having published both knees locked: checked, part of the verdict), a new node process starts without
@@ -28,8 +30,9 @@ to say anything about timing; :func:`run_dds` repeats a disturbed run that faile
 Latency (s): for every expectation, ``latency`` is from t to the node's matching output, as
 ``check_expectations`` reports it; ``transport`` is from the message that triggered the same output in
 the pure run (:func:`~exo_core.scenario.run_scenario`, same stamps) to its arrival here: DDS both ways
-plus the node's work. :attr:`DdsResult.event_latencies` does the same for every event of the run (the
-DDS and pure event sequences aligned by kind, leg and fault).
+plus the node's work. :attr:`DdsResult.command_latencies` does the same for every brake command change
+and :attr:`DdsResult.event_latencies` for every /diagnostics event of the run (the DDS and pure
+sequences aligned by leg and command, or kind, leg and fault).
 """
 
 from __future__ import annotations
