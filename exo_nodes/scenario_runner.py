@@ -509,7 +509,7 @@ class ScenarioRun:
             wait_for(lambda: alive("matching") and link.matched() and link.commands() is not None,
                      READY_TIMEOUT, f"the node's topics to match (log: {proc.log})")
         except BaseException:
-            proc.stop(signal.SIGKILL)
+            proc.stop(signal.SIGINT)  # SIGKILL only if that does not end it (stale participants otherwise)
             raise
         return proc
 
