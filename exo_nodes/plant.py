@@ -15,6 +15,7 @@ fall or the last of ``steps`` the plant stops integrating and republishes the la
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from dataclasses import fields, replace
@@ -22,6 +23,7 @@ from functools import partial
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
+from lifecycle_msgs.srv import GetState
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -34,7 +36,7 @@ from visualization_msgs.msg import MarkerArray
 
 from exo_core.brake import Leg
 from exo_core.errors import ExoError
-from exo_core.lockstep import LockstepPlant, Pacer, PlantRunConfig, Tick
+from exo_core.lockstep import LockstepPlant, Pacer, PlantRunConfig, Tether, Tick
 from exo_core.planning import GaitPlanner, GaitRequest, plan_summary
 from exo_core.plant import Plant, PlantConfig, PlantSample
 from exo_core.references import ds_points, reference_difference, reference_samples, spec_from_reference
@@ -55,15 +57,21 @@ class PlantNode(Node):
     def __init__(self) -> None:
         super().__init__("plant")
         m.allow_max(self, "real_time_factor")
+        if self.get_parameter("use_sim_time").value:  # it would listen to its own /clock at every tick
+            self.set_parameters([Parameter("use_sim_time", value=False)])
+            self.get_logger().info("use_sim_time ignored: the plant is the clock (its timers are steady)")
         for table in TABLES:
             declare_config(self, table, validate_changes=False)
         self.request, config = config_from_node(self, GaitRequest), config_from_node(self, PlantConfig)
         self.run = config_from_node(self, PlantRunConfig)
+        os.nice(self.run.nice)
         self.planner = GaitPlanner()
         solver, self.plan = self.planner.solve(self.request, config.friction)
         self.sim = LockstepPlant(Plant(solver, self.plan, config), self.run)
         self.pacer, self.status = Pacer(self.run.real_time_factor), self.get_fully_qualified_name()[1:]
         self.started, self.walk_wall, self.last_wall = False, 0.0, time.monotonic()
+        self.tether: Tether | None = None  # set at the start when the brake logic's service is there
+        self.probe = self.create_client(GetState, f"{self.run.brake_node}/get_state")
         pub = self.create_publisher
         self.clock = pub(ClockMsg, wi.CLOCK_TOPIC, wi.CLOCK_QOS)
         self.joints = pub(JointState, wi.JOINT_STATES_TOPIC, wi.STREAM_QOS)
@@ -119,28 +127,40 @@ class PlantNode(Node):
         self.pacer = Pacer(self.run.real_time_factor)
         self.pacer.restart(time.monotonic(), self.sim.plant.time)
 
-    def ready(self) -> bool:
+    def ready(self, now: float) -> bool:
         if not self.started and not self.run.paused and (not self.request.exo or (
                 None not in self.sim.commands.values()
                 and all(p.get_subscription_count() for p in self.wrenches.values()))):
             self.started = True
-            self.pacer.restart(time.monotonic(), self.sim.plant.time)
-            self.get_logger().info("walking")
+            self.pacer.restart(now, self.sim.plant.time)
+            if self.request.exo and self.run.max_lead > 0.0 and self.probe.wait_for_service(timeout_sec=5.0):
+                self.tether = Tether(self.run.max_lead)
+            self.get_logger().info(f"walking ({'tethered to' if self.tether else 'without a tether to'} "
+                                   f"{self.probe.srv_name})" if self.request.exo else "walking")
         return self.started and not self.run.paused and self.sim.running
+
+    def on_probe(self, future: object) -> None:
+        assert self.tether is not None
+        self.tether.answered(time.monotonic())
+        self.on_timer()
 
     def on_timer(self) -> None:
         now = time.monotonic()
         expired = self.sim.expire(now)
-        if expired is not None and expired.why == "touchdown":
-            self.get_logger().warning(f"no {expired.leg.value} knee lock within {expired.timeout:g} s of the "
-                                      "touchdown: the impact uses the brakes in force")
-        if not self.ready():
+        if expired is not None and expired.timeout == self.run.answer_timeout:
+            what = "lock at the touchdown" if expired.locked else "release at the tick of the last step's"
+            self.get_logger().warning(f"no {expired.leg.value} knee {what} within {expired.timeout:g} s: "
+                                      "walking on with the brakes in force")
+        if not self.ready(now):
             self.last_wall = now
             return
-        end = now + BATCH
-        sim = self.sim
+        end, sim, tether = now + BATCH, self.sim, self.tether
         while sim.wait is None and sim.running and now < end and self.pacer.due(now, sim.plant.time):
+            if tether is not None and tether.holds(sim.plant.time, now):
+                break
             self.publish_tick(sim.tick(now))
+            if tether is not None and tether.probe(sim.plant.time):
+                self.probe.call_async(GetState.Request()).add_done_callback(self.on_probe)
             now = time.monotonic()
         self.walk_wall, self.last_wall = self.walk_wall + now - self.last_wall, now
 
@@ -168,7 +188,7 @@ class PlantNode(Node):
         return sample
 
     def summary(self) -> DiagnosticStatus:
-        return m.summary_status(self.status, self.sim, self.started, self.walk_wall)
+        return m.summary_status(self.status, self.sim, self.started, self.walk_wall, self.tether)
 
     def on_summary(self) -> None:
         if not self.sim.running:

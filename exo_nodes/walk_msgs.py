@@ -29,7 +29,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from exo_core.brake import Leg
 from exo_core.docs import leaves
-from exo_core.lockstep import LockstepPlant
+from exo_core.lockstep import LockstepPlant, Tether
 from exo_core.plant import PlantEvent, PlantEventKind, PlantSample, StepRecord
 from exo_core.references import DSPoint, ReferenceSamples, stick_segments
 from exo_nodes.brake_interface import stamp_ns, time_msg
@@ -151,9 +151,11 @@ def step_status(node: str, r: StepRecord) -> DiagnosticStatus:
                                     f"W_ds {r.W_ds:.2f} J, W {r.W:.2f} J", values=_values(values))
 
 
-def summary_status(node: str, sim: LockstepPlant, started: bool, wall: float) -> DiagnosticStatus:
+def summary_status(node: str, sim: LockstepPlant, started: bool, wall: float,
+                   tether: Tether | None = None) -> DiagnosticStatus:
     """The plant's progress: state (ERROR after a fall), simulated time, steps, the real-time factor over
-    ``wall`` s of walking (waits included), and the lockstep waits: answered, timed out, slowest answer."""
+    ``wall`` s of walking (waits included), the lockstep waits (answered, timed out, slowest answer) and
+    the tether's holds (count, wall time)."""
     p, st = sim.plant, sim.stats
     rtf = p.time / wall if wall > 0 else 0.0
     state = (f"fell: {p.fallen}" if p.fallen else f"walked {len(p.steps)} steps" if sim.finished
@@ -162,6 +164,8 @@ def summary_status(node: str, sim: LockstepPlant, started: bool, wall: float) ->
                               "wall_walking": wall, "wall_waiting": st.waited, "fallen": p.fallen or ""}
     for what, table in (("answered", st.answered), ("timeouts", st.timeouts), ("slowest", st.slowest)):
         values.update({f"{what}.{k}": v for k, v in table.items()})
+    if tether is not None:
+        values.update({"tether.holds": tether.held[0], "tether.held": tether.held[1]})
     return DiagnosticStatus(level=DiagnosticStatus.ERROR if p.fallen else DiagnosticStatus.OK,
                             name=f"{node}: summary", hardware_id=HARDWARE_ID, values=_values(values),
                             message=f"{state} at t = {p.time:.3f} s (real-time factor {rtf:.2f})")

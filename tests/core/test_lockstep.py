@@ -11,10 +11,10 @@ import pytest
 from exo_core import brake as bk
 from exo_core.closed_loop import LoopConfig, simulate
 from exo_core.gait import GaitResult, GaitSolver, GaitSpec
-from exo_core.lockstep import LockstepPlant, Pacer, PlantRunConfig
+from exo_core.lockstep import LockstepPlant, Pacer, PlantRunConfig, Tether
 from exo_core.model import Case
 from exo_core.params import ModelParams
-from exo_core.plant import Plant, PlantConfig
+from exo_core.plant import Plant, PlantConfig, other
 
 SPEC = GaitSpec(0.5, 0.45)
 BRAKES = bk.BrakeConfig(debounce=0.002)
@@ -85,7 +85,9 @@ def test_lockstep_reproduces_the_closed_loop_exactly(case: Case) -> None:
         [(s.t_start, s.t_end, s.W_ss, s.W_ds) for s in ref.steps]
     if case is Case.EXO:
         assert sim.stats.answered == {"touchdown": 3, "release": 4}  # the start and three steps
-        assert sim.stats.timeouts["touchdown"] == 0 and sim.stats.timeouts["release"] >= 8
+        # two unanswered waits (barriers) before each release
+        assert sim.stats.timeouts == {"touchdown": 0, "release": 8}
+        assert sim.release_ticks == {"start": 3, "step": 3}
     else:
         assert sim.stats.answered == {"touchdown": 0, "release": 0}
 
@@ -97,6 +99,27 @@ def test_without_release_sync_a_late_release_changes_the_walk() -> None:
     ref = simulate(solver, plan, PlantConfig(), BRAKES, LoopConfig(steps=2))
     assert [s.t_end for s in sim.plant.steps] != [s.t_end for s in ref.steps] or \
         [s.W for s in sim.plant.steps] != [s.W for s in ref.steps]
+
+
+def test_a_release_outside_a_wait_forgets_the_learned_tick() -> None:
+    sim = lockstep_walk(Case.EXO, 2)
+    assert sim.release_ticks["step"] == 3
+    sim.config = PlantRunConfig(steps=3)
+    while not sim.plant.awaiting_release:  # to the next impact, answering the touchdown at once
+        sim.tick(0.0)
+        if sim.wait is not None and sim.wait.why == "touchdown":
+            sim.command(sim.wait.leg, sim.wait.locked, 0.0)
+    assert sim.expire(0.5) is not None
+    wait = sim.tick(0.5).wait  # tick 2 < 3: a short wait
+    assert wait is not None and wait.timeout == sim.config.release_sync
+    assert sim.expire(1.0) == wait
+    wait = sim.tick(1.0).wait  # tick 3: the long wait
+    assert wait is not None and wait.timeout == sim.config.answer_timeout
+    assert sim.expire(2.0) == wait
+    assert sim.tick(2.0).wait is not None and sim.expire(2.5) is not None
+    trailing = other(sim.plant.stance)
+    assert not sim.command(trailing, False, 3.0)  # later than learned, outside a wait
+    assert "step" not in sim.release_ticks
 
 
 def test_completed_steps_are_handed_out_once_with_their_double_support() -> None:
@@ -122,3 +145,16 @@ def test_pacer() -> None:
     assert p.due(10.01, 1.019) and not p.due(10.01, 1.02)
     assert p.due(11.0, 1.02) and p.sim0 == 1.02 and p.wall0 == 11.0  # far behind: restarted
     assert Pacer(0.0).due(0.0, 1e9) and Pacer(-1.0).due(0.0, 1e9)
+
+
+def test_tether() -> None:
+    t = Tether(0.02)
+    assert not t.holds(0.019, 0.0) and t.holds(0.02, 0.0)  # nothing confirmed yet: up to t = lead
+    assert not t.probe(0.009) and t.probe(0.01) and not t.probe(0.015)  # one per lead / 2, one in flight
+    t.answered(0.5)
+    assert t.confirmed == 0.01 and t.held == (1, 0.5)
+    assert not t.holds(0.029, 1.0) and t.holds(0.03, 1.0) and t.holds(0.031, 1.1) and t.held == (2, 0.5)
+    assert t.probe(0.03)
+    t.answered(1.5)
+    assert t.held == (2, 1.0) and not t.holds(0.049, 2.0)
+    assert not Tether(0.0).holds(1e9, 0.0)

@@ -2,7 +2,8 @@
 
 The reference is :func:`exo_core.closed_loop.simulate` on the same inputs: the plant waits for the brake
 logic where its answer decides the walk (exo_core.lockstep), so the graph reproduces it to the last bit
-unless an answer takes longer than the wait (``release_sync`` 20 ms; measured answers: < 10 ms).
+unless an answer takes longer than the wait (``release_sync`` 20 ms; measured answers: < 15 ms); the
+tether keeps a starved brake logic from going stale.
 """
 
 from __future__ import annotations
@@ -120,6 +121,7 @@ def test_exo_graph_walks_as_the_closed_loop(ros, processes: Processes) -> None:
             rec.applied.t_push_off - rec.applied.t_touchdown, abs=1e-9)
     assert summary["answered.touchdown"] == "3.0" and summary["answered.release"] == "4.0"
     assert summary["timeouts.touchdown"] == "0.0" and float(summary["slowest.release"]) < 0.02
+    assert "walking (tethered to brake_logic/get_state)" in plant.stderr() and "tether.holds" in summary
     falls = [s for s in obs.statuses("event") if s.level == DiagnosticStatus.ERROR]
     assert not falls
     for proc in (plant, brakes):
@@ -185,7 +187,7 @@ def test_no_release_is_a_fall_reported_with_its_reason(ros, processes: Processes
     holds = {leg: obs.node.create_publisher(Bool, bi.brake_topic(leg), bi.LATCHED_QOS) for leg in bk.Leg}
     for pub in holds.values():
         pub.publish(Bool(data=True))
-    plant = processes.node("plant", "-p", "release_sync:=0.001", *FAST)
+    plant = processes.node("plant", "-p", "release_sync:=0.001", "-p", "max_lead:=0.0", *FAST)
     plant.wait_for_output("waits for the brake logic", timeout=30.0)
     obs.start()
     summary = obs.summary("fell: ")
