@@ -5,9 +5,10 @@ Solves its own plan from the gait parameters (the planner's, so both agree) and 
 publishes ``/clock``, the foot wrenches, the joint states (markers at ~30 Hz), and on ``/diagnostics``
 the plant's events and each completed step. Brake commands come in latched and act at once (the
 plant's engagement delay aside); the loop waits for the brake logic where its answer decides the walk
-(a touchdown's lock, the trailing knee's release; see exo_core.lockstep). Ticks run on a steady-clock
-timer, paced at ``real_time_factor``. With the exoskeleton the walk starts once the brake logic is there
-(its latched commands received, the wrench topics subscribed) and ``paused`` is false. The planner's
+(a touchdown's lock, the trailing knee's release; see exo_core.lockstep) and, tethered to its get_state
+service, never runs more than ``max_lead`` ahead of it. Ticks run on a steady-clock timer, paced at
+``real_time_factor``. With the exoskeleton the walk starts once the brake logic is there (its latched
+commands received, the wrench topics subscribed) and ``paused`` is false. The planner's
 ``exo/reference`` gives (L, T): a different one is re-solved here, warm-started, and walked from the next
 step (re-solving stops simulated time meanwhile); its difference from this solution is logged. After a
 fall or the last of ``steps`` the plant stops integrating and republishes the last state once a second.
