@@ -6,26 +6,25 @@ only when they change, answers arriving "later" (after the tick, before the wait
 
 from __future__ import annotations
 
+import functools
+
 import pytest
 
 from exo_core import brake as bk
 from exo_core.closed_loop import LoopConfig, simulate
-from exo_core.gait import GaitResult, GaitSolver, GaitSpec
+from exo_core.gait import GaitResult, GaitSolver
 from exo_core.lockstep import LockstepPlant, Pacer, PlantRunConfig, Tether
 from exo_core.model import Case
-from exo_core.params import ModelParams
+from exo_core.planning import GaitPlanner, GaitRequest
 from exo_core.plant import Plant, PlantConfig, other
 
-SPEC = GaitSpec(0.5, 0.45)
 BRAKES = bk.BrakeConfig(debounce=0.002)
-_PLANS: dict[Case, tuple[GaitSolver, GaitResult]] = {}
 
 
+@functools.cache
 def planned(case: Case) -> tuple[GaitSolver, GaitResult]:
-    if case not in _PLANS:
-        solver = GaitSolver(ModelParams(), case)
-        _PLANS[case] = (solver, solver.solve(SPEC))
-    return _PLANS[case]
+    """The paper's walker at L = 0.5 m, T = 0.45 s (one solution per case for the whole module)."""
+    return GaitPlanner().solve(GaitRequest(exo=case is Case.EXO))
 
 
 class NodeLikeBrakes:
