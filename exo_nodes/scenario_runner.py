@@ -404,6 +404,8 @@ class DdsResult:
                 "allowance_ms": self.allowance * 1e3,
                 "command_latency_ms": latency_stats(self.command_latencies),
                 "event_latency_ms": latency_stats(self.event_latencies),
+                "command_latencies_ms": [round(x * 1e3, 3) for x in self.command_latencies],
+                "event_latencies_ms": [round(x * 1e3, 3) for x in self.event_latencies],
                 "exits": [{"signal": s, "status": rc, "locked": locked} for s, rc, locked in self.exits],
                 "problems": self.problems, "disturbance": self.disturbance,
                 "late_ms": round(self.late[0] * 1e3, 3), "node_tick_gap_ms": round(self.node_gap * 1e3, 3),
