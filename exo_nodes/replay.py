@@ -1,13 +1,11 @@
 """replay: a bag's messages with their recorded timing and QoS, as ``ros2 bag play`` (msgs_doc/replay.md).
 
-The schedule, the clock and the timing loop are :mod:`exo_core.playback`'s; this node opens the bag, makes one
-publisher per played topic (the recorded type, imported from its name; CDR bytes published as they are),
-runs the :class:`~exo_core.playback.Player` in a thread of its own and serves rosbag2's player controls with
-std_srvs/Trigger (``~/pause``, ``~/resume``, ``~/toggle_paused``, ``~/is_paused``, ``~/play_next``) and the
-``rate`` parameter (rosbag2's ``set_rate``/``get_rate``). ``clock`` > 0 publishes bag time on ``/clock``
-(steady timer). At the end of playback the process exits (0); the lateness of the timed publishes is logged
-(and written to ``stats_file``). Bad input -- a bag that cannot be read, a type whose package is missing, a
-malformed option -- is one line on stderr and exit status 2.
+The schedule, the clock and the timing loop are :mod:`exo_core.playback`'s. This node opens the bag, makes one
+publisher per played topic (the recorded type, imported from its name; the CDR bytes published as they are),
+runs the :class:`~exo_core.playback.Player` in a thread of its own and serves rosbag2's player controls as
+std_srvs/Trigger services and the ``rate`` parameter. ``clock`` > 0 publishes bag time on ``/clock`` (steady
+timer). At the end of playback the process exits (0) and the lateness of the timed publishes is logged (and
+written to ``stats_file``). Bad input is one line on stderr and exit status 2; without a ``bag`` it idles.
 """
 
 from __future__ import annotations
@@ -31,104 +29,99 @@ from rclpy.time import Time
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_srvs.srv import Trigger
 
+from exo_core import playback as pb
 from exo_core.bag import open_bag
 from exo_core.errors import ExoError, ParameterError
-from exo_core.msgdefs import split_type_name, wheel_for_package
-from exo_core.playback import (
-    Player,
-    Progress,
-    PublisherQos,
-    ReplayConfig,
-    TopicFilter,
-    load_qos_overrides,
-    parse_remaps,
-    plan_topics,
-    playback_window,
-    prepare_timing_thread,
-    progress_line,
-    schedule,
-    validate_replay_config,
-)
+from exo_core.msgdefs import message_definition, split_type_name, wheel_for_package
 from exo_nodes._lifecycle import run_node
 from exo_nodes.parameters import config_from_node, declare_config
 
 CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)  # rclcpp::ClockQoS, rclpy's /clock
 ARRAYS = {"topics": "play only these topics (recorded names; with topics_regex: either admits a topic)",
-          "exclude_topics": "never play these topics", "remap": "publish recorded topics under other names: "
-                                                                "old:=new rules"}
+          "exclude_topics": "never play these topics", "remap": "publish recorded topics as others: old:=new"}
 PROGRESS_PERIOD, PLAY_NEXT_TIMEOUT, JOIN_TIMEOUT = 0.25, 5.0, 2.0  # s
 
 
-def message_class(type_name: str, topic: str) -> Any:
+def message_class(type_name: str, topic: str, recorded_hash: str) -> tuple[Any, str]:
+    """The Python class of ``pkg/msg/Type``, and a warning when the installed definition is another."""
     pkg, ns, name = split_type_name(type_name)
     try:
-        return getattr(importlib.import_module(f"{pkg}.{ns}"), name)
+        cls = getattr(importlib.import_module(f"{pkg}.{ns}"), name)
     except ModuleNotFoundError:
         raise ExoError(f"{topic}: message package {pkg!r} (type {type_name}) is not installed; install it "
                        f"with `pip install {wheel_for_package(pkg)}`, or skip such topics with "
                        "--skip-unknown-types (-p skip_unknown_types:=true)") from None
     except AttributeError:
         raise ExoError(f"{topic}: the installed package {pkg!r} has no type {type_name}") from None
+    try:
+        installed = message_definition(type_name).type_hash
+    except ExoError:
+        installed = ""
+    if recorded_hash and installed and recorded_hash != installed:
+        return cls, (f"{topic}: recorded as another {type_name} than the installed one ({recorded_hash} vs "
+                     f"{installed}); subscribers may misread it")
+    return cls, ""
 
 
-def qos_profile(q: PublisherQos) -> QoSProfile:
+def qos_profile(q: pb.PublisherQos) -> QoSProfile:
+    def ns(v: int) -> Duration:
+        return Duration(nanoseconds=v)
+
     return QoSProfile(history=HistoryPolicy.get_from_short_key(q.history), depth=q.depth,
                       reliability=ReliabilityPolicy.get_from_short_key(q.reliability),
                       durability=DurabilityPolicy.get_from_short_key(q.durability),
-                      deadline=Duration(nanoseconds=q.deadline_ns),
-                      lifespan=Duration(nanoseconds=q.lifespan_ns),
+                      deadline=ns(q.deadline_ns), lifespan=ns(q.lifespan_ns),
                       liveliness=LivelinessPolicy.get_from_short_key(q.liveliness),
-                      liveliness_lease_duration=Duration(nanoseconds=q.liveliness_lease_duration_ns),
+                      liveliness_lease_duration=ns(q.liveliness_lease_duration_ns),
                       avoid_ros_namespace_conventions=q.avoid_ros_namespace_conventions)
 
 
 class Replay(Node):
     def __init__(self) -> None:
         super().__init__("replay")
-        declare_config(self, ReplayConfig, validator=validate_replay_config)
-        cfg = self.cfg = config_from_node(self, ReplayConfig, validator=validate_replay_config)
+        declare_config(self, pb.ReplayConfig, validator=pb.validate_replay_config)
+        cfg = self.cfg = config_from_node(self, pb.ReplayConfig, validator=pb.validate_replay_config)
         arrays = {name: self.string_array(name, doc) for name, doc in ARRAYS.items()}
-        self.player: Player | None = None
-        self.failure: str | None = None
-        self.status = 2  # exit status after a failure
-        if cfg.bag:
-            self.start(cfg, arrays)
-        else:
+        self.player: pb.Player | None = None
+        self.failure, self.status = "", 2  # what ended playback early, and the exit status for it
+        if not cfg.bag:
             self.get_logger().warning("no bag to play (-p bag:=PATH): idle")
-
-    def start(self, cfg: ReplayConfig, arrays: dict[str, list[str]]) -> None:
-        selection = TopicFilter(tuple(arrays["topics"]), tuple(arrays["exclude_topics"]), cfg.topics_regex,
-                                cfg.exclude_regex)
+            return
+        selection = pb.TopicFilter(tuple(arrays["topics"]), tuple(arrays["exclude_topics"]), cfg.topics_regex,
+                                   cfg.exclude_regex)
         path = cfg.qos_profile_overrides_path
-        overrides = load_qos_overrides(path) if path else {}
+        overrides = pb.load_qos_overrides(path) if path else {}
         self.bag = open_bag(cfg.bag, allow_truncated=cfg.allow_truncated)
-        remaps = parse_remaps(arrays["remap"])
-        plans, warnings = plan_topics(self.bag.info.topics, selection, remaps, overrides)
+        plans, warnings = pb.plan_topics(self.bag.info.topics, selection, pb.parse_remaps(arrays["remap"]),
+                                         overrides)
         self.pubs, played = {}, []
         for p in plans:
             try:
-                cls = message_class(p.type, p.topic)
+                cls, warning = message_class(p.type, p.topic, self.bag.topics[p.topic].type_hash)
             except ExoError as exc:
                 if not cfg.skip_unknown_types:
                     raise
                 warnings.append(f"skipped {exc}")
                 continue
+            warnings += [warning] if warning else []
             self.pubs[p.topic] = self.create_publisher(cls, p.output, qos_profile(p.qos))
             played.append(p)
+            note = f" ({p.qos_note})" if p.qos_note else ""
             self.get_logger().info(f"{p.topic} -> {p.output} [{p.type}] {p.count} messages, QoS "
-                                   f"{p.qos.describe()}{f' ({p.qos_note})' if p.qos_note else ''}")
+                                   f"{p.qos.describe()}{note}")
         for w in warnings:
             self.get_logger().warning(w)
-        self.window = playback_window(self.bag.info.start_ns, cfg)
-        player = self.player = Player(schedule(self.bag, played, self.window, loop=cfg.loop, delay=cfg.delay),
-                                      self.publish, start_ns=self.window.start_ns, rate=cfg.rate,
-                                      start_paused=cfg.start_paused, spin_margin=cfg.spin_margin)
+        self.window = w = pb.playback_window(self.bag.info.start_ns, cfg)
+        self.end_ns = w.until_ns if w.until_ns >= 0 else self.bag.info.end_ns
+        self.player = player = pb.Player(pb.schedule(self.bag, played, w, loop=cfg.loop, delay=cfg.delay),
+                                         self.publish, start_ns=w.start_ns, rate=cfg.rate,
+                                         start_paused=cfg.start_paused, spin_margin=cfg.spin_margin)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         if cfg.clock > 0:
             self.clock_pub = self.create_publisher(ClockMsg, "/clock", CLOCK_QOS)
             self.create_timer(1.0 / cfg.clock, self.publish_clock, clock=steady)
-        auto = cfg.progress is Progress.AUTO and sys.stderr.isatty()
-        self.progress = cfg.progress is Progress.ALWAYS or auto
+        self.progress = cfg.progress is pb.Progress.ALWAYS or (cfg.progress is pb.Progress.AUTO
+                                                               and sys.stderr.isatty())
         if self.progress:
             self.create_timer(PROGRESS_PERIOD, self.show_progress, clock=steady)
         for name, action in (("pause", player.pause), ("resume", player.resume),
@@ -151,15 +144,16 @@ class Replay(Node):
         except InvalidParameterTypeException:
             raise ParameterError(f"{name} must be a list of strings, e.g. {name}:=\"['/a']\".") from None
 
-    def publish(self, item: Any) -> None:
+    def publish(self, item: pb.Item) -> None:
         self.pubs[item.topic].publish(item.data)
 
     def play(self) -> None:
+        assert self.player is not None
         try:
-            for w in prepare_timing_thread(self.cfg.realtime_priority):
+            for w in pb.prepare_timing_thread(self.cfg.realtime_priority):
                 self.get_logger().warning(w)
             self.player.run()
-        except ExoError as exc:
+        except ExoError as exc:  # e.g. a damaged chunk met while reading
             self.failure = str(exc)
         except Exception as exc:  # noqa: BLE001 - reported, and the process exits 1
             self.failure, self.status = f"playback failed: {exc!r}", 1
@@ -167,13 +161,13 @@ class Replay(Node):
         finally:
             self.finished.trigger()
 
-    def on_finished(self) -> None:  # playback ended: leave spin, run_node then stops the node (on_exit)
-        if self.player.done and self.executor is not None:
+    def on_finished(self) -> None:  # playback ended: leave spin; run_node then stops the node (on_exit)
+        if self.player is not None and self.player.done and self.executor is not None:
             self.executor.shutdown(timeout_sec=0)
 
     def on_control(self, name: str, action: Any, request: Trigger.Request, response: Trigger.Response) -> Any:
-        result = action()
-        paused = self.player.paused
+        assert self.player is not None
+        result, paused = action(), self.player.paused
         state = "done" if self.player.done else "paused" if paused else "playing"
         if name == "play_next":
             response.success = result is not None
@@ -183,35 +177,34 @@ class Replay(Node):
             response.message = state
         return response
 
-    def on_parameters(self, params: list) -> None:
+    def on_parameters(self, params: list[Parameter]) -> None:
         for p in params:
-            if p.name == "rate":
+            if p.name == "rate" and self.player is not None:
                 self.player.set_rate(float(p.value))
 
     def publish_clock(self) -> None:
+        assert self.player is not None
         self.clock_pub.publish(ClockMsg(clock=Time(nanoseconds=self.player.bag_time()).to_msg()))
 
     def show_progress(self, end: str = "") -> None:
-        until = self.window.until_ns
-        line = progress_line(self.player, self.window.start_ns, until if until >= 0 else self.bag.info.end_ns)
-        sys.stderr.write("\r\x1b[K" + line + end)
+        assert self.player is not None
+        sys.stderr.write("\r\x1b[K" + pb.progress_line(self.player, self.window.start_ns, self.end_ns) + end)
         sys.stderr.flush()
 
     def on_exit(self, reason: str) -> None:
-        if self.player is None:
+        p = self.player
+        if p is None:
             return
-        self.player.stop()
+        p.stop()
         self.thread.join(JOIN_TIMEOUT)
         if self.progress:
             self.show_progress("\n")
-        stats = self.player.stats()
-        self.get_logger().info(f"{self.player.published} messages published; {stats.format()}")
+        stats = p.stats()
+        self.get_logger().info(f"{p.published} messages published; {stats.format()}")
         if self.cfg.stats_file:
-            p = self.player
-            doc = {**vars(stats), "published": p.published, "passes": p.loop + 1, "reason": reason,
-                   "elapsed_s": (p.last_publish_ns - p.first_publish_ns) / 1e9}
             with open(self.cfg.stats_file, "w", encoding="utf-8") as f:
-                json.dump(doc, f)
+                json.dump({**vars(stats), "published": p.published, "passes": p.loop + 1, "reason": reason,
+                           "elapsed_s": (p.last_publish_ns - p.first_publish_ns) / 1e9}, f)
 
 
 def main(args: list[str] | None = None) -> int:

@@ -23,7 +23,7 @@ from _harness import DISCOVERY_TIMEOUT, Inbox, Processes, stop, wait_for, wait_f
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import GetParameters, SetParameters
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from std_srvs.srv import Trigger
@@ -35,7 +35,8 @@ FIXTURE = REPO / "tests" / "fixtures" / "rosbag2" / "cdr_test"
 T0 = 1_700_000_000_000_000_000
 MS = 1_000_000
 LATCHED = qos_yaml(QosProfile(history="keep_last", depth=1, durability="transient_local"))
-RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+RELIABLE = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+LOSSLESS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED_SUB = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 EXIT_TIMEOUT = 20.0
@@ -81,10 +82,22 @@ def replay(processes: Processes, bag: Path, *params: str, name: str = "replay") 
     return processes.node("replay", *args, "-r", f"__node:={name}", name=name)
 
 
+_clients: dict[tuple[int, str], Any] = {}
+
+
+def client(node: Any, srv_type: Any, service: str) -> Any:
+    """A client of ``service`` whose server has been discovered (made once per node)."""
+    key = (id(node), service)
+    if key not in _clients:
+        c = node.create_client(srv_type, service)
+        assert c.wait_for_service(timeout_sec=DISCOVERY_TIMEOUT), f"no service {service}"
+        _clients[key] = c
+    return _clients[key]
+
+
 def call(node: Any, srv_type: Any, service: str, request: Any = None) -> Any:
-    client = node.create_client(srv_type, service)
-    assert client.wait_for_service(timeout_sec=DISCOVERY_TIMEOUT), f"no service {service}"
-    future = client.call_async(request if request is not None else srv_type.Request())
+    request = request if request is not None else srv_type.Request()
+    future = client(node, srv_type, service).call_async(request)
     wait_for(future.done, DISCOVERY_TIMEOUT, f"a reply from {service}")
     return future.result()
 
@@ -172,11 +185,18 @@ def set_rate(node: Any, service: str, rate: Any) -> Any:
 
 
 def test_pause_resume_play_next_and_rate_services(ros, processes: Processes, tmp_path: Path) -> None:
+    """The controls, with a QoS override making /tick lossless (reliable KEEP_ALL) at any rate."""
     bag = write_bag(tmp_path / "ticks", {
         "/tick": ("std_msgs/msg/String", None, [(10 * i, text(f"t{i}")) for i in range(500)])})
+    overrides = tmp_path / "qos.yaml"
+    overrides.write_text("/tick:\n  history: keep_all\n  reliability: reliable\n")
     node = ros.node("controller")
-    proc = replay(processes, bag, "start_paused:=true", name="player")
-    ticks = subscribe(node, String, "/tick", RELIABLE)
+    proc = replay(processes, bag, "start_paused:=true", f"qos_profile_overrides_path:={overrides}",
+                  name="player")
+    ticks = subscribe(node, String, "/tick", LOSSLESS)
+    for srv_type, service in ((Trigger, "pause"), (Trigger, "resume"), (Trigger, "play_next"),
+                              (SetParameters, "set_parameters"), (GetParameters, "get_parameters")):
+        client(node, srv_type, f"/player/{service}")  # discovered before the clock runs
     assert call(node, Trigger, "/player/pause").success is False  # already paused
     steps = [call(node, Trigger, "/player/play_next") for _ in range(3)]
     assert [s.success for s in steps] == [True] * 3
@@ -184,11 +204,11 @@ def test_pause_resume_play_next_and_rate_services(ros, processes: Processes, tmp
     assert ticks.wait(3) == [on_wire(text(f"t{i}")) for i in range(3)]
     refused = set_rate(node, "/player/set_parameters", 0.0)
     assert not refused.successful and "rate" in refused.reason
-    assert set_rate(node, "/player/set_parameters", 50.0).successful
-    got = call(node, GetParameters, "/player/get_parameters", GetParameters.Request(names=["rate"]))
-    assert got.values[0].double_value == 50.0
-    assert call(node, Trigger, "/player/resume").success
+    assert call(node, Trigger, "/player/resume").success  # at rate 1: 5 s of bag left
     assert call(node, Trigger, "/player/play_next").success is False  # only while paused
+    assert set_rate(node, "/player/set_parameters", 4.0).successful  # while playing
+    got = call(node, GetParameters, "/player/get_parameters", GetParameters.Request(names=["rate"]))
+    assert got.values[0].double_value == 4.0
     assert ticks.wait(500, timeout=EXIT_TIMEOUT) == [on_wire(text(f"t{i}")) for i in range(500)]
     assert exited(proc) == 0, proc.stderr()
     assert "500 messages published; lateness over 497 timed publishes" in proc.stderr()
@@ -304,7 +324,7 @@ def test_a_truncated_bag_is_refused_or_played_in_part(ros, processes: Processes,
     line = refused.stderr().strip()
     assert "\n" not in line and "truncated" in line and f"exo bag recover {bag}" in line, line
     node = ros.node("truncated_listener")
-    proc = cli(processes, "replay", str(bag), "--allow-truncated", "--start-paused", "--rate", "20",
+    proc = cli(processes, "replay", str(bag), "--allow-truncated", "--start-paused", "--rate", "2",
                name="allowed")
     ticks = subscribe(node, String, "/tick", RELIABLE)
     call(node, Trigger, "/replay/resume")
