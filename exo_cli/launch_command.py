@@ -40,7 +40,6 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from functools import partial
 from pathlib import Path
 from typing import IO, Any
 
@@ -58,11 +57,6 @@ DEBOUNCE = 0.002  # s: the brake logic's debounce for the simulated contacts (mo
 DOMAINS = range(201, 233)  # outside the tests' 100-200; Fast DDS accepts up to 232
 STOP_TIMEOUT = 5.0  # s after SIGINT before SIGTERM, and after SIGTERM before SIGKILL
 READY_TIMEOUT = 30.0  # s of wall time for the nodes to start and match
-#: Niceness of the monitor: under CPU load the control loop (brake logic, plant) goes first; the monitor's
-#: 1000-deep readers absorb its lag (what it still misses, it counts). Measured on this machine under
-#: load from other processes: the brake logic starved for ~0.1 s saw its contacts stale and locked the
-#: swing knee (a fall).
-NICENESS = {"energy_monitor": 5}
 #: The plant's standing time before the first step (its default 1 s leaves the brake logic's restart
 #: recovery, 0.5 s of consistent contacts, little margin when the nodes start under load); a --params
 #: file may change it. Standing costs no energy, so the steps are those of closed_loop.simulate.
@@ -346,16 +340,16 @@ class Proc:
         return "\n".join(text.strip().splitlines()[-lines:])
 
 
-def _child_setup(niceness: int) -> None:
+def _child_setup() -> None:
     """In each node process before exec: SIGTERM when this command dies (Linux ``PR_SET_PDEATHSIG``), so
     no node outlives a killed launch (the nodes run in a session of their own, so a Ctrl-C reaches this
-    command only, which stops them in order: the monitor last, so the bag gets everything); and the
-    node's :data:`NICENESS`."""
+    command only, which stops them in order: the monitor last, so the bag gets everything).
+
+    The monitor keeps the default priority: niced (tried: +5) it fell behind the plant under load and lost
+    joint states from the plant's 100-deep writer history."""
     import ctypes
 
     ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM, 0, 0, 0)  # PR_SET_PDEATHSIG = 1
-    if niceness:
-        os.nice(niceness)
 
 
 def start(commands: dict[str, list[str]], env: dict[str, str], log_dir: Path) -> dict[str, Proc]:
@@ -365,8 +359,7 @@ def start(commands: dict[str, list[str]], env: dict[str, str], log_dir: Path) ->
         log = log_dir / f"{name}.log"
         with open(log, "wb") as f:
             popen = subprocess.Popen(argv, stdout=f, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                     env=env, start_new_session=True,
-                                     preexec_fn=partial(_child_setup, NICENESS.get(name, 0)))
+                                     env=env, start_new_session=True, preexec_fn=_child_setup)
             procs[name] = Proc(name, popen, log)
     return procs
 

@@ -16,6 +16,7 @@ from pathlib import Path
 import pytest
 from _harness import Inbox, Processes, stop, wait_for, wait_for_match
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from trajectory_msgs.msg import JointTrajectory
@@ -35,7 +36,8 @@ from exo_nodes.energy_monitor import energy_of
 
 ROOT = Path(__file__).resolve().parents[2]
 STEPS = 3
-RATE = 3000.0  # Hz of wall time: the replay runs 3x faster than the plant's 1 kHz of simulated time
+RATE = 2000.0  # Hz of wall time: the replay runs 2x faster than the plant's 1 kHz of simulated time
+DEEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5000, reliability=ReliabilityPolicy.RELIABLE)
 _WALKS: dict[Case, PublishedWalk] = {}
 
 
@@ -52,7 +54,8 @@ class Replay:
 
     def __init__(self, ros, processes: Processes, *params: str) -> None:
         node = ros.node("walk_replay")
-        self.joints = node.create_publisher(JointState, wi.JOINT_STATES_TOPIC, wi.STREAM_QOS)
+        # deeper than the plant's 100: the replay runs faster than the plant, on a machine shared with others
+        self.joints = node.create_publisher(JointState, wi.JOINT_STATES_TOPIC, DEEP)
         self.ds = node.create_publisher(JointTrajectory, wi.DS_APPLIED_TOPIC, wi.EVENT_QOS)
         self.energies, self.diagnostics = Inbox(), Inbox()
         energy = node.create_subscription(Float64MultiArray, wi.ENERGY_TOPIC, self.energies, wi.EVENT_QOS)
