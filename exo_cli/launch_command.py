@@ -21,6 +21,13 @@ after its foot has been seen unloaded for the debounce, the human waits on both 
 push off (``tests/core/test_plant.py::test_closed_loop_release_delay_costs_the_human``). Even at 2 ms the
 late release costs the human ~40 % more than the paper's instantaneous timing (the plan's W).
 
+Under CPU load (this 2-core machine shared with other runs, load average > 3) the brake logic can be
+starved for more than its 50 ms stale timeout of simulated time; it then sees stale contacts, locks the
+swing knee, and the walker falls. The faults are reported (``brake logic fault: stale ...``) so such a
+run reads as disturbed by the host, not as a result; the tests repeat it. The plant stands
+:data:`STAND_TIME` s (not 1 s) before the first step, so that the brake logic's restart recovery has
+margin; the reference closed loop stands as long.
+
 Exit status: 0 the walk completed; 1 the walker fell (the reason is printed), a node failed, or the
 deadline passed; 2 bad input (options, the parameter file, an existing bag, a gait that cannot be solved).
 """
@@ -59,7 +66,7 @@ STOP_TIMEOUT = 5.0  # s after SIGINT before SIGTERM, and after SIGTERM before SI
 READY_TIMEOUT = 30.0  # s of wall time for the nodes to start and match
 #: The plant's standing time before the first step (its default 1 s leaves the brake logic's restart
 #: recovery, 0.5 s of consistent contacts, little margin when the nodes start under load); a --params
-#: file may change it. Standing costs no energy, so the steps are those of closed_loop.simulate.
+#: file may change it. Standing costs no energy; the reference closed loop stands as long.
 STAND_TIME = 2.0
 _domain_lock: IO[str] | None = None
 
