@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 import signal
 import sys
 from pathlib import Path
@@ -107,7 +108,8 @@ def test_restart_mid_single_support_locks_until_a_consistent_pattern(ros, proces
         i, unlock = client.wait_status(bi.EVENT, is_event("unlock"), after=k)
         recovered = next(s for s in client.diagnostics.messages[i].status
                          if bi.status_values(s)["kind"] == "recovered")
-        assert bi.status_values(recovered)["count.restart"] == "1" and "after restart" in recovered.message
+        assert bi.status_values(recovered)["count.restart"] == "1"
+        assert re.search(r"fail-safe left after .*restart", recovered.message), recovered.message
         assert bi.status_values(unlock)["leg"] == "right"
         assert stop(second).clean
 
