@@ -324,6 +324,28 @@ def test_pause_toggle_and_rate_changes_while_playing(bag: Any) -> None:
     assert [(tt - T0) // MS for _, _, tt, _ in rec.log] == list(range(0, 100, 10))
 
 
+def test_rate_change_while_running_keeps_order_and_never_plays_early(bag: Any) -> None:
+    player, rec = make_player(bag, ReplayConfig(rate=0.5), TopicFilter(topics=("/a",)))
+    t = run_in_thread(player)
+    rec.event.wait(5.0)  # the first message (at 0) is out; the next is due 20 ms later at rate 0.5
+    assert player.set_rate(100.0) and not player.set_rate(-1.0) and player.rate == 100.0
+    t.join(10.0)
+    assert [(tt - T0) // MS for _, _, tt, _ in rec.log] == list(range(0, 100, 10))
+    assert all(bag_t >= tt for _, _, tt, bag_t in rec.log)
+
+
+def test_split_bag_plays_in_time_order(tmp_path: Path) -> None:
+    with BagWriter(tmp_path / "split", chunk_size=256, max_file_size=2048) as w:
+        w.add_topic("/a", "std_msgs/msg/String")
+        w.add_topic("/b", "std_msgs/msg/String")
+        for i in range(200):
+            w.write("/a" if i % 3 else "/b", string(f"m{i}"), T0 + (199 - i if i % 2 else i) * MS)
+    split = open_bag(tmp_path / "split")
+    assert len(split.files) > 2
+    got = played(split)
+    assert len(got) == 200 and [t for _, t in got] == sorted(t for _, t in got)
+
+
 def test_stop_during_the_delay(bag: Any) -> None:
     player, rec = make_player(bag, ReplayConfig(delay=30.0))
     t = run_in_thread(player)

@@ -164,11 +164,12 @@ def test_a_latched_topic_reaches_a_late_joiner(ros, processes: Processes, tmp_pa
     assert report.clean, str(report)
 
 
-def test_the_real_rosbag2_fixture_replays(ros, processes: Processes) -> None:
+@pytest.mark.parametrize("path", [FIXTURE, FIXTURE / "cdr_test_0.mcap"], ids=["directory", "bare_mcap"])
+def test_the_real_rosbag2_fixture_replays(ros, processes: Processes, path: Path) -> None:
     from test_msgs.msg import Arrays, BasicTypes
 
     node = ros.node("fixture_listener")
-    proc = replay(processes, FIXTURE, "start_paused:=true")
+    proc = replay(processes, path, "start_paused:=true", "progress:=always")
     arrays = subscribe(node, Arrays, "/array_topic", LATCHED_SUB)
     basics = subscribe(node, BasicTypes, "/test_topic", LATCHED_SUB)
     assert call(node, Trigger, "/replay/toggle_paused").message == "playing"
@@ -176,6 +177,7 @@ def test_the_real_rosbag2_fixture_replays(ros, processes: Processes) -> None:
     assert arrays.wait(4, timeout=EXIT_TIMEOUT) == expected["/array_topic"]
     assert basics.wait(3, timeout=EXIT_TIMEOUT) == expected["/test_topic"]
     assert exited(proc) == 0, proc.stderr()
+    assert "[DONE]  Bag Time 15864064" in proc.stderr() and "Published 7" in proc.stderr()  # progress line
 
 
 def set_rate(node: Any, service: str, rate: Any) -> Any:
