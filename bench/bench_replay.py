@@ -217,8 +217,9 @@ def main() -> None:
     ours, bare = push("replay_max"), push("bare_max")
     print(f"  push rate: replay node {ours:.0f} msg/s, bare rclpy publish loop {bare:.0f} msg/s "
           f"(ratio {ours / bare:.2f})")
-    target = "met" if med("replay", "p99_ns") <= 1_000_000 else "NOT met"
-    print(f"  target p99 <= 1 ms at rate 1: {target}")
+    for key in ("replay", "replay_rt"):
+        target = "met" if med(key, "p99_ns") <= 1_000_000 else "NOT met"
+        print(f"  target p99 <= 1 ms at rate 1, {labels[key]}: {target}")
 
 
 if __name__ == "__main__":

@@ -39,7 +39,7 @@ from exo_nodes.parameters import config_from_node, declare_config
 CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)  # rclcpp::ClockQoS, rclpy's /clock
 ARRAYS = {"topics": "play only these topics (recorded names; with topics_regex: either admits a topic)",
           "exclude_topics": "never play these topics", "remap": "publish recorded topics as others: old:=new"}
-PROGRESS_PERIOD, PLAY_NEXT_TIMEOUT, JOIN_TIMEOUT = 0.25, 5.0, 2.0  # s
+PROGRESS_PERIOD, PLAY_NEXT_TIMEOUT, JOIN_TIMEOUT, SWITCH_INTERVAL = 0.25, 5.0, 2.0, 0.0005  # s
 
 
 def message_class(type_name: str, topic: str, recorded_hash: str) -> tuple[Any, str]:
@@ -149,6 +149,9 @@ class Replay(Node):
 
     def play(self) -> None:
         assert self.player is not None
+        # Another thread holding the GIL (a timer callback, a service) keeps it up to the switch interval
+        # (5 ms by default) before the timing loop gets it back: 0.5 ms bounds that wait.
+        sys.setswitchinterval(min(sys.getswitchinterval(), SWITCH_INTERVAL))
         try:
             for w in pb.prepare_timing_thread(self.cfg.realtime_priority):
                 self.get_logger().warning(w)
