@@ -667,12 +667,6 @@ class Player:
         with self._cond:
             return self._ctl.done
 
-    @property
-    def holding(self) -> bool:
-        """True while waiting for a pass to begin (``delay``)."""
-        with self._cond:
-            return self.clock.held
-
     def bag_time(self) -> int:
         """The current bag time (ns): what ``/clock`` shows."""
         with self._cond:
