@@ -55,6 +55,7 @@ from .errors import ExoError
 __all__ = [
     "DEFAULT_DEPTH",
     "Item",
+    "Lateness",
     "LatenessStats",
     "LoopStart",
     "PlayClock",
@@ -611,6 +612,48 @@ class LatenessStats:
                 f"p99 {self.p99_ns / 1e6:.3f} ms, max {self.max_ns / 1e6:.3f} ms")
 
 
+class Lateness:
+    """Lateness samples in 1 us bins up to 100 ms (bounded memory for endless loops); exact count, min, max.
+
+    Percentiles are bin upper edges (1 us resolution); above 100 ms they are reported as the maximum.
+    """
+
+    BIN_NS = 1000
+    BINS = 100_000
+
+    def __init__(self) -> None:
+        self.bins: array[int] = array("q", bytes(8 * self.BINS))
+        self.count = self.over = 0
+        self.min_ns = self.max_ns = 0
+
+    def add(self, late_ns: int) -> None:
+        i = late_ns // self.BIN_NS
+        if i >= self.BINS:
+            self.over += 1
+        else:
+            self.bins[max(i, 0)] += 1
+        if not self.count or late_ns < self.min_ns:
+            self.min_ns = late_ns
+        if not self.count or late_ns > self.max_ns:
+            self.max_ns = late_ns
+        self.count += 1
+
+    def stats(self) -> LatenessStats:
+        if not self.count:
+            return LatenessStats(0, 0, 0, 0, 0)
+
+        def pct(q: float) -> int:
+            rank = max(1, math.ceil(q * self.count))
+            seen = 0
+            for i, n in enumerate(self.bins):
+                seen += n
+                if seen >= rank:
+                    return min((i + 1) * self.BIN_NS, self.max_ns)
+            return self.max_ns
+
+        return LatenessStats(self.count, pct(0.5), pct(0.99), self.max_ns, self.min_ns)
+
+
 @dataclass
 class _Control:
     epoch: int = 0  # bumped by every control: a running wait recomputes its deadline
@@ -639,7 +682,7 @@ class Player:
         self._ctl = _Control()
         self.clock = PlayClock(start_ns, now_ns(), rate, start_paused)
         self.clock.hold(True, now_ns())  # until the first pass begins
-        self.lateness: array[int] = array("q")
+        self.lateness = Lateness()
         self.published = 0
         self.first_publish_ns = self.last_publish_ns = 0  # steady times of the first and last publish
         self.loop = 0
@@ -732,7 +775,7 @@ class Player:
             self._changed()
 
     def stats(self) -> LatenessStats:
-        return LatenessStats.of(self.lateness)
+        return self.lateness.stats()
 
     # -- the timing loop (one thread)
     def run(self) -> None:
@@ -750,6 +793,7 @@ class Player:
         finally:
             with self._cond:
                 self._ctl.done = True
+                self.clock.hold(True, self._now())  # bag time stays where playback ended
                 self._changed()
 
     def _begin_pass(self, ev: LoopStart) -> bool:
@@ -795,7 +839,7 @@ class Player:
                 continue
             late = self._now() - due
             self._emit(item)
-            self.lateness.append(late)
+            self.lateness.add(late)
             return True
 
     def _emit(self, item: Item) -> None:

@@ -19,6 +19,7 @@ from exo_core.errors import ExoError
 from exo_core.playback import (
     DEFAULT_DEPTH,
     Item,
+    Lateness,
     LatenessStats,
     LoopStart,
     PlaybackError,
@@ -226,6 +227,17 @@ def test_clock_rate_pause_and_jumps() -> None:
     for bad in (0.0, -1.0, float("nan"), float("inf")):
         with pytest.raises(PlaybackError, match="rate must be a finite number > 0"):
             c.set_rate(bad, 0)
+
+
+def test_lateness_histogram_matches_exact_percentiles() -> None:
+    samples = [(i * 7919) % 3_000_000 for i in range(5000)] + [250_000_000, -5]
+    h = Lateness()
+    for x in samples:
+        h.add(x)
+    exact, binned = LatenessStats.of(samples), h.stats()
+    assert (binned.count, binned.max_ns, binned.min_ns) == (exact.count, exact.max_ns, exact.min_ns)
+    assert 0 <= binned.p50_ns - exact.p50_ns <= 1000 and 0 <= binned.p99_ns - exact.p99_ns <= 1000
+    assert Lateness().stats() == LatenessStats(0, 0, 0, 0, 0)
 
 
 def test_lateness_stats() -> None:
