@@ -168,8 +168,8 @@ class PlantNode(Node):
     def publish_tick(self, tick: Tick) -> None:
         sample = self.publish_state(tick.markers)
         for r in tick.completed:
-            assert r.applied is not None
-            self.ds.publish(m.ds_msg(ds_points(r.applied, r.stance), m.sim_time(r.applied.t_touchdown)))
+            if r.applied is not None:  # None: no feasible double support (the fall is reported below)
+                self.ds.publish(m.ds_msg(ds_points(r.applied, r.stance), m.sim_time(r.applied.t_touchdown)))
         statuses = [m.event_status(self.status, e) for e in tick.events]
         statuses += [m.step_status(self.status, r) for r in tick.completed]
         if tick.ended:

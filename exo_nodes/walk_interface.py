@@ -64,8 +64,8 @@ ENERGY_LABELS = ("step", "W_ss", "W_ds", "W", "t_start", "t_end")
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 # Streams at the plant's rate: reliable (the recorder and the energy monitor must see every sample),
-# deep enough for 0.1 s at 1 kHz.
-STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+# deep enough for 1 s at 1 kHz (a receiver starved for 0.1 s on a loaded host lost ~1 % with 100).
+STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)
 # Per-step results: reliable, a few steps deep.
 EVENT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20, reliability=ReliabilityPolicy.RELIABLE,
