@@ -41,7 +41,7 @@ venv: $(STAMP)
 	@$(PIP) install -q --no-deps --no-build-isolation --force-reinstall .
 
 demo: venv
-	$(VENV)/bin/exo solve --step-length 0.5 --step-duration 0.5
+	$(VENV)/bin/exo launch --steps 10
 
 test: venv
 	$(VPY) -m pytest
