@@ -1,0 +1,390 @@
+"""Benchmark: the brake logic (issue 3, "Speed"): the core step, and contact -> brake command over DDS.
+
+1. **core step**: ``exo_core.brake.step`` per contact message over a long walking-like stream (default
+   config, 100 steps/min, both feet at 200 Hz, load ramps, swing preload with noise). Target: <= 20 us
+   median.
+2. **DDS latency**: the brake node (``python -m exo_nodes.brake_logic``, autostart, its own process) and,
+   as the floor rclpy allows, a bare rclpy relay node (another process, namespace ``/relay``: it subscribes
+   the same contact topic names with ``CONTACT_QOS`` and publishes a ``std_msgs/Bool`` on
+   ``LATCHED_QOS`` whenever a foot's load level flips, i.e. on every message that changes a brake command
+   here). This process publishes ``WrenchStamped`` loads at ``--rate`` Hz in a fast alternating walking
+   pattern (per stride: left off, right loaded, left on, right off, left loaded, right on; 4 of 6
+   messages change a command with ``debounce`` 0, ``min_swing_time`` 0) and measures, for each message
+   that changes a command, publish (``time.monotonic_ns`` just before ``publish``) -> reception of the
+   brake command in this process. Brake node and relay are measured in the same run, interleaved:
+   alternating blocks of ``--block`` events, same rate. ``stale_timeout`` 2 s so the brake node's feet
+   do not go stale while the relay's block runs (the phase topic is watched: any fail-safe entry after
+   the warm-up is reported). Target: p99(brake) <= 1.25 x p99(relay).
+
+Run: ``PYTHONPATH=. .venv/bin/python bench/bench_brake.py [--events N] [--rate HZ] [--block N]`` from the
+repository root (after ``make venv``). The latency is a round trip through two processes (publisher ->
+node -> this process), so it is about twice the one-way floor. The machine's load matters (2 cores
+here): compare within one run only.
+"""
+
+from __future__ import annotations
+
+import argparse
+import fcntl
+import math
+import os
+import random
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import IO, Any
+
+if __package__ in (None, ""):  # run as a script from the repo root without PYTHONPATH
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from exo_core import brake as core
+from exo_core.brake import BrakeConfig, EventKind, FootSample, Inputs, Leg
+
+RELAY_NS = "/relay"
+RELAY_THRESHOLD = 70.0  # N: the relay's level flip (between the loads the pattern sends: 10 N and 800 N)
+LOAD_ON, LOAD_OFF = 800.0, 10.0  # N: what the DDS pattern sends
+# (leg, load, changes a command): one stride of the DDS pattern, starting from double support
+PATTERN = ((Leg.LEFT, LOAD_OFF, True), (Leg.RIGHT, LOAD_ON, False), (Leg.LEFT, LOAD_ON, True),
+           (Leg.RIGHT, LOAD_OFF, True), (Leg.LEFT, LOAD_ON, False), (Leg.RIGHT, LOAD_ON, True))
+NODE_PARAMS = {"autostart": "true", "debounce": "0.0", "min_swing_time": "0.0", "recovery_time": "0.0",
+               "stale_timeout": "2.0"}
+MATCH_TIMEOUT = 20.0  # s: discovery is 0.3-2.7 s here; generous under load
+STOP_TIMEOUT = 5.0  # s: a child must exit this long after SIGINT
+DOMAIN_RANGE = range(100, 201)  # the tests' range and lock files: a test run never shares our domain
+
+_domain_lock: IO[str] | None = None
+
+
+def percentile(values: Sequence[float], q: float) -> float:
+    s = sorted(values)
+    if not s:
+        return math.nan
+    return s[min(len(s) - 1, max(0, math.ceil(q / 100 * len(s)) - 1))]
+
+
+# ------------------------------------------------------------------------------------------ core step
+
+
+def walking_stream(seconds: float, hz: float = 200.0, cadence: float = 100.0, seed: int = 1) -> list[Inputs]:
+    """Both feet at ``hz`` (offset by half a period), one sample per message, ``cadence`` steps/min."""
+    rng = random.Random(seed)
+    stride = 2 * 60.0 / cadence
+    stance, ramp = 0.6 * stride, 0.05  # s: 60 % stance (double support 10 % each), load ramps
+
+    def load(t: float, leg: Leg) -> float:
+        phase = (t + (0.0 if leg is Leg.LEFT else stride / 2)) % stride
+        if phase < stance:
+            body = 800.0 * min(1.0, phase / ramp, (stance - phase) / ramp)
+            return max(body, 15.0) + rng.gauss(0.0, 5.0)
+        return 15.0 + rng.gauss(0.0, 5.0)  # swing: the shoe's preload
+
+    out = []
+    period = 1.0 / hz
+    for i in range(int(seconds * hz)):
+        for leg, offset in ((Leg.LEFT, 0.0), (Leg.RIGHT, period / 2)):
+            t = i * period + offset
+            out.append(Inputs(t + 3e-4, (FootSample(leg, t, load=load(t, leg)),)))
+    return out
+
+
+def bench_core(seconds: float) -> None:
+    config = BrakeConfig()
+    core.check_config(config)
+    stream = walking_stream(seconds)
+    step, clock = core.step, time.perf_counter_ns
+    for _ in range(2):  # the first pass warms up; the second is measured
+        state = core.initial_state(0.0)
+        times, changes, faults = [], 0, 0
+        for inputs in stream:
+            t0 = clock()
+            state, _commands, events = step(state, inputs, config)
+            times.append(clock() - t0)
+            changes += sum(e.kind in (EventKind.LOCK, EventKind.UNLOCK) for e in events)
+            faults += sum(e.kind is EventKind.FAULT for e in events)
+    median = percentile(times, 50) / 1e3
+    print(f"core step: {len(stream)} contact messages ({seconds:g} s of walking at 100 steps/min, both feet "
+          f"200 Hz, default config): {changes} brake changes, {faults} fault(s) (the restart)")
+    print(f"  per message: median {median:.1f} us  p99 {percentile(times, 99) / 1e3:.1f} us  max "
+          f"{max(times) / 1e3:.1f} us  -> target <= 20 us median: {'met' if median <= 20 else 'NOT met'}")
+
+
+# ------------------------------------------------------------------------------------------ relay node
+
+
+def relay_main() -> None:
+    """The bare rclpy relay (a child process): load level flip -> Bool, rclpy.spin in the main thread."""
+    import rclpy
+    from geometry_msgs.msg import WrenchStamped
+    from rclpy.executors import ExternalShutdownException
+    from std_msgs.msg import Bool
+
+    from exo_nodes import brake_interface as bi
+
+    rclpy.init()
+    node = rclpy.create_node("bench_relay", namespace=RELAY_NS)
+    last: dict[Leg, bool | None] = {Leg.LEFT: None, Leg.RIGHT: None}
+
+    def relay(leg: Leg, pub: Any, msg: WrenchStamped) -> None:
+        loaded = msg.wrench.force.z >= RELAY_THRESHOLD
+        if loaded is not last[leg]:
+            last[leg] = loaded
+            pub.publish(Bool(data=loaded))  # loaded foot: knee locked (true)
+
+    for leg in Leg:
+        pub = node.create_publisher(Bool, bi.brake_topic(leg), bi.LATCHED_QOS)
+        node.create_subscription(WrenchStamped, bi.wrench_topic(leg),
+                                 lambda m, leg=leg, pub=pub: relay(leg, pub, m), bi.CONTACT_QOS)
+    try:
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+# ------------------------------------------------------------------------------------------ DDS latency
+
+
+class Child:
+    """A node in its own process, its output in a log file."""
+
+    def __init__(self, label: str, argv: list[str], log_dir: Path) -> None:
+        self.label, self.log = label, log_dir / f"{label}.log"
+        with open(self.log, "wb") as f:
+            self.popen = subprocess.Popen(argv, stdout=f, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+
+    def alive(self) -> bool:
+        return self.popen.poll() is None
+
+    def tail(self, n: int = 15) -> str:
+        return "\n".join(self.log.read_text(errors="replace").splitlines()[-n:])
+
+    def stop(self) -> int | None:
+        """SIGINT, then wait; SIGKILL only if it does not end (stale participants otherwise)."""
+        if self.popen.poll() is None:
+            self.popen.send_signal(signal.SIGINT)
+            try:
+                self.popen.wait(STOP_TIMEOUT)
+            except subprocess.TimeoutExpired:
+                print(f"{self.label}: no exit {STOP_TIMEOUT:g} s after SIGINT: killed")
+                self.popen.kill()
+                self.popen.wait()
+        return self.popen.returncode
+
+
+class Bench:
+    """This process's end: the contact publishers of both targets and the brake-command subscriptions."""
+
+    def __init__(self) -> None:
+        import rclpy
+        from geometry_msgs.msg import WrenchStamped
+        from rclpy.executors import SingleThreadedExecutor
+        from std_msgs.msg import Bool, String
+
+        from exo_nodes import brake_interface as bi
+
+        self.bi = bi
+        rclpy.init()
+        self.node = rclpy.create_node("bench_brake")
+        self.pending: dict[tuple[str, Leg, bool], int] = {}  # (target, leg, command) -> publish time, ns
+        self.latency: dict[str, list[int]] = {"brake": [], "relay": []}
+        self.record = False
+        self.phases: list[str] = []
+        self.pubs: dict[tuple[str, Leg], Any] = {}
+        self.subs: list[Any] = []
+        for target, prefix in (("brake", ""), ("relay", RELAY_NS.lstrip("/") + "/")):
+            for leg in Leg:
+                self.pubs[target, leg] = self.node.create_publisher(
+                    WrenchStamped, prefix + bi.wrench_topic(leg), bi.CONTACT_QOS)
+                self.subs.append(self.node.create_subscription(
+                    Bool, prefix + bi.brake_topic(leg),
+                    lambda m, key=(target, leg): self.on_brake(key, m), bi.LATCHED_QOS))
+        self.node.create_subscription(String, bi.PHASE_TOPIC, lambda m: self.phases.append(m.data),
+                                      bi.LATCHED_QOS)
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+        self.thread = threading.Thread(target=self.executor.spin, name="spin", daemon=True)
+        self.thread.start()
+
+    def on_brake(self, key: tuple[str, Leg], msg: Any) -> None:
+        t = time.monotonic_ns()
+        sent = self.pending.pop((key[0], key[1], bool(msg.data)), None)
+        if sent is not None and self.record:
+            self.latency[key[0]].append(t - sent)
+
+    def matched(self) -> bool:
+        return (all(p.get_subscription_count() >= 1 for p in self.pubs.values())
+                and all(s.get_publisher_count() >= 1 for s in self.subs))
+
+    def run_block(self, target: str, n_events: int, rate: float, index: int) -> int:
+        """Publish until ``n_events`` command-changing messages went out; returns the next pattern index."""
+        period_ns = round(1e9 / rate)
+        due = time.monotonic_ns() + period_ns
+        events = 0
+        while events < n_events:
+            leg, load, changes = PATTERN[index % len(PATTERN)]
+            index += 1
+            wait = due - time.monotonic_ns()
+            if wait > 0:
+                time.sleep(wait / 1e9)
+            due += period_ns
+            msg = self.bi.wrench_msg(load, time.time_ns(), f"{leg.value}_foot")
+            if changes:
+                events += 1
+                self.pending[target, leg, load >= RELAY_THRESHOLD] = time.monotonic_ns()
+            self.pubs[target, leg].publish(msg)
+        time.sleep(0.02)  # the last answers
+        return index
+
+    def close(self) -> None:
+        import rclpy
+
+        self.executor.shutdown()
+        self.thread.join(5)
+        self.node.destroy_node()
+        rclpy.shutdown()
+
+
+def wait_for(predicate: Callable[[], bool], timeout: float, what: str, children: Sequence[Child]) -> float:
+    t0 = time.monotonic()
+    while not predicate():
+        for c in children:
+            if not c.alive():
+                raise RuntimeError(f"{c.label} exited ({c.popen.returncode}) while waiting for {what}:\n"
+                                   f"{c.tail()}")
+        if time.monotonic() - t0 > timeout:
+            raise RuntimeError(f"no {what} within {timeout:g} s")
+        time.sleep(0.01)
+    return time.monotonic() - t0
+
+
+def stats_text(ns: Sequence[int]) -> str:
+    return (f"p50 {percentile(ns, 50) / 1e6:6.3f} ms  p99 {percentile(ns, 99) / 1e6:6.3f} ms  max "
+            f"{max(ns) / 1e6:6.3f} ms  (n {len(ns)})")
+
+
+def check_pattern() -> None:
+    """The pattern through the core with the node's parameters: a change exactly where PATTERN says."""
+    config = BrakeConfig(**{k: float(v) for k, v in NODE_PARAMS.items() if k != "autostart"})
+    core.check_config(config)
+    state = core.initial_state(0.0)
+    t = 0.0
+    for leg in Leg:  # both feet loaded: the start-up fail-safe is left (recovery_time 0)
+        t += 0.005
+        state, _, _ = core.step(state, Inputs(t, (FootSample(leg, t, load=LOAD_ON),)), config)
+    assert state.commands.phase is core.Phase.DOUBLE_SUPPORT, state.commands
+    for _ in range(3):
+        for leg, load, changes in PATTERN:
+            t += 0.005
+            old = state.commands
+            state, new, _ = core.step(state, Inputs(t, (FootSample(leg, t, load=load),)), config)
+            changed = new.left is not old.left or new.right is not old.right
+            assert changed is changes and (not changed or (new.brake(leg) is core.Brake.LOCKED)
+                                           is (load >= RELAY_THRESHOLD)), (leg, load, old, new)
+
+
+def bench_dds(events: int, rate: float, block: int) -> None:
+    check_pattern()
+    log_dir = Path(tempfile.mkdtemp(prefix="bench-brake-"))
+    params = [a for k, v in NODE_PARAMS.items() for a in ("-p", f"{k}:={v}")]
+    children: list[Child] = []
+    bench = Bench()
+    try:
+        children.append(Child("brake_logic", [sys.executable, "-m", "exo_nodes.brake_logic", "--ros-args",
+                                              *params], log_dir))
+        children.append(Child("relay", [sys.executable, os.path.abspath(__file__), "--relay"], log_dir))
+        took = wait_for(bench.matched, MATCH_TIMEOUT, "matching of all 8 endpoints", children)
+        print(f"DDS: matched in {took:.2f} s; brake node {' '.join(a for a in params if a != '-p')}")
+        index = {"brake": 0, "relay": 0}  # each target walks its own pattern
+        for target in ("brake", "relay"):  # warm-up: the brake node leaves its start-up fail-safe here
+            index[target] = bench.run_block(target, 100, rate, index[target])
+        t_measure = len(bench.phases)
+        bench.record = True
+        t0 = time.monotonic()
+        sent = {"brake": 0, "relay": 0}
+        while min(sent.values()) < events:
+            for target in ("brake", "relay"):
+                n = min(block, events - sent[target])
+                if n:
+                    index[target] = bench.run_block(target, n, rate, index[target])
+                    sent[target] += n
+        elapsed = time.monotonic() - t0
+        bench.record = False
+        safe = bench.phases[t_measure:].count(core.Phase.SAFE.value)
+        for c in children:
+            if not c.alive():
+                raise RuntimeError(f"{c.label} exited ({c.popen.returncode}) during the run:\n{c.tail()}")
+    finally:
+        codes = {c.label: c.stop() for c in children}  # children first, then this process's node
+        bench.close()
+    brake, relay = bench.latency["brake"], bench.latency["relay"]
+    print(f"  {sum(sent.values())} command-changing messages at {rate:g} Hz in alternating blocks of {block} "
+          f"({elapsed:.1f} s, {len(PATTERN)} messages per 4 changes); answered: brake "
+          f"{len(brake)}/{sent['brake']}, relay {len(relay)}/{sent['relay']}; fail-safe entries in the run: "
+          f"{safe}; exit codes {codes}")
+    if not brake or not relay:
+        raise RuntimeError(f"no latencies measured; logs in {log_dir}")
+    print(f"  brake node  publish -> brake command: {stats_text(brake)}")
+    print(f"  bare relay  publish -> Bool:          {stats_text(relay)}")
+    ratio = percentile(brake, 99) / percentile(relay, 99)
+    ratio50 = percentile(brake, 50) / percentile(relay, 50)
+    print(f"  p99 ratio brake/relay {ratio:.2f} (target <= 1.25: {'met' if ratio <= 1.25 else 'NOT met'}); "
+          f"p50 ratio {ratio50:.2f}")
+
+
+# ------------------------------------------------------------------------------------------ main
+
+
+def configure_ros_environment(domain: int | None) -> int:
+    global _domain_lock
+    if domain is None:
+        start = os.getpid() % len(DOMAIN_RANGE)
+        order = [DOMAIN_RANGE[(start + i) % len(DOMAIN_RANGE)] for i in range(len(DOMAIN_RANGE))]
+        for d in order:
+            f = open(Path(tempfile.gettempdir()) / f"exo-ros-domain-{d}.lock", "w")  # noqa: SIM115
+            try:
+                fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                f.close()
+                continue
+            _domain_lock, domain = f, d
+            break
+        else:
+            domain = order[0]
+    os.environ["ROS_DOMAIN_ID"] = str(domain)
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    os.environ.pop("ROS_STATIC_PEERS", None)
+    if not os.environ.get("HOME"):
+        os.environ["HOME"] = tempfile.mkdtemp(prefix="bench-brake-home-")
+    repo = str(Path(__file__).resolve().parent.parent)  # the children import exo_core / exo_nodes
+    os.environ["PYTHONPATH"] = os.pathsep.join(p for p in (repo, os.environ.get("PYTHONPATH")) if p)
+    return domain
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--events", type=int, default=2000, help="command changes measured per target")
+    ap.add_argument("--rate", type=float, default=200.0, help="contact messages per second")
+    ap.add_argument("--block", type=int, default=200, help="events per block (targets alternate)")
+    ap.add_argument("--core-seconds", type=float, default=120.0, help="walking time of the core stream")
+    ap.add_argument("--domain", type=int, help="ROS_DOMAIN_ID (default: a free one of 100-200)")
+    ap.add_argument("--relay", action="store_true", help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.relay:
+        relay_main()
+        return
+    domain = configure_ros_environment(args.domain)
+    print(f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())} ({os.cpu_count()} cores); "
+          f"ROS_DOMAIN_ID {domain}")
+    bench_core(args.core_seconds)
+    bench_dds(args.events, args.rate, args.block)
+
+
+if __name__ == "__main__":
+    main()
