@@ -289,6 +289,43 @@ def check_pattern() -> None:
                                            is (load >= RELAY_THRESHOLD)), (leg, load, old, new)
 
 
+def bench_callback(n: int = 4000) -> None:
+    """The brake node's Python work per command-changing message of the DDS pattern, without DDS: the
+    wrench -> sample conversion, ``step``, the brake message (published first), then the phase message
+    and the /diagnostics events array (built after the brake command went out)."""
+    from builtin_interfaces.msg import Time
+    from std_msgs.msg import String
+
+    from exo_nodes import brake_interface as bi
+
+    config = BrakeConfig(**{k: float(v) for k, v in NODE_PARAMS.items() if k != "autostart"})
+    base = bi.TimeBase(0)
+    state = core.initial_state(0.0)
+    before, after = [], []
+    clock = time.perf_counter_ns
+    t_ns = 0
+    for i in range(n * len(PATTERN) // 4 + 2):
+        leg, load, changes = ((Leg.LEFT, LOAD_ON, False), (Leg.RIGHT, LOAD_ON, False))[i] if i < 2 \
+            else PATTERN[(i - 2) % len(PATTERN)]
+        t_ns += 5_000_000
+        msg = bi.wrench_msg(load, t_ns, "foot")
+        t0 = clock()
+        state, commands, events = core.step(state, Inputs(t_ns * 1e-9, (bi.wrench_sample(leg, msg, base),)),
+                                            config)
+        bi.brake_msg(commands.brake(leg))
+        t1 = clock()
+        String(data=commands.phase.value)
+        bi.events_array("brake_logic", Time(), events, state)
+        t2 = clock()
+        if changes:
+            before.append(t1 - t0)
+            after.append(t2 - t1)
+    b50, b99, a50, a99 = (percentile(v, q) / 1e3 for v in (before, after) for q in (50, 99))
+    print(f"  brake node's Python work per change, no DDS (same pattern): up to the brake publish median "
+          f"{b50:.0f} us (p99 {b99:.0f}); after it (phase + diagnostics events) median {a50:.0f} us "
+          f"(p99 {a99:.0f})")
+
+
 def bench_dds(events: int, rate: float, block: int) -> None:
     check_pattern()
     log_dir = Path(tempfile.mkdtemp(prefix="bench-brake-"))
@@ -336,6 +373,7 @@ def bench_dds(events: int, rate: float, block: int) -> None:
     ratio50 = percentile(brake, 50) / percentile(relay, 50)
     print(f"  p99 ratio brake/relay {ratio:.2f} (target <= 1.25: {'met' if ratio <= 1.25 else 'NOT met'}); "
           f"p50 ratio {ratio50:.2f}")
+    bench_callback()
 
 
 # ------------------------------------------------------------------------------------------ main
