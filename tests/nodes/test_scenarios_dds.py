@@ -1,9 +1,9 @@
 """The scenario library against the live brake node over DDS; ``exo scenario run``'s exit codes and output.
 
 Time: a scenario takes its own duration plus ~1-3 s (node start-up and discovery). The whole library is
-~81 s of scenarios (~100 s here), so by default a representative subset runs (every fault kind, the
-restart, scuff, stumble, chatter and one cadence: ~40 s of scenarios); ``EXO_SCENARIO_LIBRARY=full``
-runs all of it. test_brake_logic.py runs walk_100 besides. A run that failed while this machine was too
+~81 s of scenarios (~100 s here) and runs in full by default (issue 3: the library runs in CI against
+the real node); ``EXO_SCENARIO_LIBRARY=subset`` runs a representative subset for a quick local run
+(every fault kind, the restart, scuff, stumble, chatter and one cadence: ~40 s of scenarios). test_brake_logic.py runs walk_100 besides. A run that failed while this machine was too
 busy to keep the schedule is repeated (twice at most); if this test process itself still could not keep
 the schedule (a message > 10 ms late), the test is skipped as inconclusive, with the runner's report.
 """
@@ -26,7 +26,7 @@ ROOT = Path(__file__).resolve().parents[2]
 LIBRARY = sorted((ROOT / "scenarios").glob("*.yaml"))
 SUBSET = {"both_feet_off", "dropout_one_foot", "early_contact_stumble", "heel_strike_chatter",
           "mid_swing_scuff", "nan_message", "out_of_order_message", "restart_single_support", "walk_125"}
-FULL = os.environ.get("EXO_SCENARIO_LIBRARY") == "full"
+FULL = os.environ.get("EXO_SCENARIO_LIBRARY", "full") != "subset"
 SELECTED = [p for p in LIBRARY if FULL or p.stem in SUBSET]
 
 STAND = """\
