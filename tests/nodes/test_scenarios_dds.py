@@ -3,9 +3,10 @@
 Time: a scenario takes its own duration plus ~1-3 s (node start-up and discovery). The whole library is
 ~81 s of scenarios (~100 s here) and runs in full by default (issue 3: the library runs in CI against
 the real node); ``EXO_SCENARIO_LIBRARY=subset`` runs a representative subset for a quick local run
-(every fault kind, the restart, scuff, stumble, chatter and one cadence: ~40 s of scenarios). test_brake_logic.py runs walk_100 besides. A run that failed while this machine was too
-busy to keep the schedule is repeated (twice at most); if this test process itself still could not keep
-the schedule (a message > 10 ms late), the test is skipped as inconclusive, with the runner's report.
+(every fault kind, the restart, scuff, stumble, chatter and one cadence: ~40 s of scenarios).
+test_brake_logic.py runs walk_100 besides. A run that failed while this machine was too busy to keep
+the schedule is repeated (twice at most); if this test process itself still could not keep the
+schedule (a message > 10 ms late), the test is skipped as inconclusive, with the runner's report.
 """
 
 from __future__ import annotations
