@@ -384,6 +384,9 @@ class Plant:
         if hip_y < cfg.fall_hip_fraction * self.biped.leg_length:
             return f"the hip dropped to {hip_y:.3f} m"
         if r[1] < 0.0:
+            if self.exo and not self._s.locked[self._s.stance]:
+                return (f"the {self._s.stance.value} (stance) knee is free under load and buckles: the "
+                        f"stance foot would leave the ground (vertical reaction {r[1]:.1f} N)")
             return f"the stance foot would leave the ground (vertical reaction {r[1]:.1f} N)"
         if abs(math.degrees(q[4])) > 60.0:
             return f"the trunk tipped over ({math.degrees(q[4]):.1f} deg)"
