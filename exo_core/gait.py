@@ -211,7 +211,6 @@ class GaitSolver:
         ch = self.dyn.chain
         f = model.foot
         self._consts = (ch.mu, ch.beta, ch.inertia, ch.g, ch.total_mass, f.heel, f.cop_end, f.ankle_height)
-        self.last_w0: Array | None = None
         self.last: BVPResult | None = None  # the last human-like solution (warm start of the next)
         self._recorded: tuple[tuple[GaitSpec, bytes], Array] | None = None
 
@@ -499,7 +498,7 @@ class GaitSolver:
         """The human-like solution as a result; remembered as the next warm start."""
         out = BVPResult(True, BVPStatus.CONVERGED, f"converged on the human-like branch{how}", w, res, it,
                         feat, seen, spec, self.node_states(spec, w))
-        self.last_w0, self.last = w, out
+        self.last = out
         return out
 
     def _warm_guess(self, spec: GaitSpec, warm: Array | BVPResult) -> Array | None:

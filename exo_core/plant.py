@@ -516,7 +516,7 @@ class Plant:
         self._engage_due_brakes(pre)
         b = self.biped
         x, v_b = b.full_state(s.q, s.w)
-        g, d = self.touchdown_witness(s.q)
+        _, d = self.touchdown_witness(s.q)
         swing = other(s.stance)
         mode = self.config.impulses
         # A contact-based brake logic frees the trailing knee only after its foot is seen unloaded,
@@ -531,19 +531,9 @@ class Plant:
         # post-impact joint rates: the plan's, or re-planned from here (ADAPTIVE); consistent with the
         # new stance foot at the actual configuration
         q_next = swap_legs(s.q)
-        w_next = swap_legs(plan.v_a[:5])
-        replan_note = ""
-        if mode is ImpulseMode.ADAPTIVE:
-            nxt = self._next_plan
-            replan = self.solver.replan_from(nxt.spec, q_next, self._last_bvp or nxt.bvp)
-            if replan.success:
-                w_next = self.solver.dyn.S @ replan.w0
-                self._last_bvp = replan
-            else:
-                replan_note = f"; {replan.message}, the planned rates are used"
+        w_next, replan_note = self._next_rates(self._next_plan, q_next, swap_legs(plan.v_a[:5]))
         _, v_next = b.full_state(q_next, w_next)
         v_a = swap_legs(v_next)
-        _ = g
         D = D_MATRIX
         nan6 = np.full(6, np.nan)
         applied: AppliedDS | None = None
@@ -614,6 +604,17 @@ class Plant:
         s.drift = float(max(np.abs(s.q - q0).max(), np.abs(s.w - self._planned_w0()).max()))
         return events
 
+    def _next_rates(self, plan: GaitResult, q: Array, planned: Array) -> tuple[Array, str]:
+        """Initial rates (5,) of the next step from configuration q: re-planned from q (ADAPTIVE) or
+        ``planned``; and a note for the event when a re-plan failed."""
+        if self.config.impulses is not ImpulseMode.ADAPTIVE:
+            return planned, ""
+        replan = self.solver.replan_from(plan.spec, q, self._last_bvp or plan.bvp)
+        if not replan.success:
+            return planned, f"; {replan.message}, the planned rates are used"
+        self._last_bvp = replan
+        return np.asarray(self.solver.dyn.S @ replan.w0, float), ""
+
     def _push_off(self) -> list[PlantEvent]:
         """The delayed T^+ sub-phase, once the trailing knee is free: from the actual state to the
         next step re-planned from here (or the plan's rates), by the human's hip and swing-knee
@@ -627,15 +628,7 @@ class Plant:
         b = self.biped
         s.awaiting_release = False
         spec = self.plan.spec
-        w_next = self._planned_w0()
-        note = ""
-        if self.config.impulses is ImpulseMode.ADAPTIVE:
-            replan = self.solver.replan_from(spec, s.q, self._last_bvp or self.plan.bvp)
-            if replan.success:
-                w_next = self.solver.dyn.S @ replan.w0
-                self._last_bvp = replan
-            else:
-                note = f"; {replan.message}, the planned rates are used"
+        w_next, note = self._next_rates(self.plan, s.q, self._planned_w0())
         x, v = b.full_state(s.q, s.w)
         _, v_target = b.full_state(s.q, w_next)
         foot = b.model.foot
