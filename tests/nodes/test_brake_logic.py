@@ -53,7 +53,10 @@ def test_follows_a_walking_scenario_as_the_core_does(tmp_path: Path, ros_domain:
     assert result.passed, result.report()
     # the same events, in the same order, as the pure core on the same messages (after the start-up)
     pure = [(e.kind, e.leg, e.fault) for o in result.pure.observations for e in o.events if e.time > 0]
-    dds = [(e.kind, e.leg, e.fault) for o in result.observations for e in o.events]
+    # the pure run stops at the scenario's end; the DDS run records TAIL (= stale_timeout) longer, where a
+    # staleness fault of the now silent feet is due and may or may not arrive before the recording stops
+    horizon = result.scenario.end + result.scenario.config.stale_timeout / 2
+    dds = [(e.kind, e.leg, e.fault) for o in result.observations if o.t < horizon for e in o.events]
     assert dds == pure
     assert result.exits == (("SIGINT", 0, True),)
     assert max(result.command_latencies) < 0.05, result.report()
