@@ -29,6 +29,7 @@ Wall times are arguments (seconds of a monotonic clock): no clock is read here.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 from .brake import Leg
@@ -59,6 +60,10 @@ class PlantRunConfig:
                             "the brake logic's last sign of life (a service reply), so that a starved brake "
                             "logic never finds its clock jumped past its stale_timeout (0: no tether)", "s",
                             0.0, 1.0)
+    tether_timeout: float = param(2.0, "with the tether: the longest wall time one hold lasts; a brake logic "
+                                  "that has not answered by then is taken as gone (stopped, crashed) and the "
+                                  "plant walks on without it, as a body would: its brakes stay as last "
+                                  "commanded", "s", 0.1, 60.0)
     brake_node: str = param("brake_logic", "the brake logic node whose get_state service is the tether's "
                             "sign of life (a relative name resolves in the plant's namespace)")
     nice: int = param(10, "niceness added to the plant's process at start, so that under load the nodes "
@@ -218,11 +223,14 @@ class Tether:
     A probe sent at simulated time t (:meth:`probe`: at most one in flight, one per ``lead / 2``) is
     answered after the follower ran at t or later, so the walk may go on to t + ``lead`` (:meth:`holds`).
     A follower that answers within ``lead / 2`` never holds the walk. ``held`` counts the holds and the
-    wall time they took.
+    wall time they took. A hold that lasts ``timeout`` wall seconds releases the tether for good
+    (``released``: the wall time it happened): the follower is gone, and the walk does not wait for it.
     """
 
-    def __init__(self, lead: float) -> None:
+    def __init__(self, lead: float, timeout: float = math.inf) -> None:
         self.lead = lead
+        self.timeout = timeout
+        self.released: float | None = None
         self.confirmed = 0.0  # simulated time of the last answered probe
         self.pending: float | None = None  # simulated time of the probe in flight
         self.held = (0, 0.0)
@@ -244,10 +252,14 @@ class Tether:
             self._since = None
 
     def holds(self, sim: float, wall: float) -> bool:
-        """True when the walk at ``sim`` is ``lead`` ahead of the last sign of life."""
-        held = self.lead > 0.0 and sim >= self.confirmed + self.lead - 1e-12
+        """True when the walk at ``sim`` is ``lead`` ahead of the last sign of life (and the tether is not
+        released)."""
+        held = self.released is None and self.lead > 0.0 and sim >= self.confirmed + self.lead - 1e-12
         if held and self._since is None:
             self._since, self.held = wall, (self.held[0] + 1, self.held[1])
+        if held and self._since is not None and wall - self._since >= self.timeout:
+            self.held = (self.held[0], self.held[1] + wall - self._since)
+            self.released, self._since, held = wall, None, False
         return held
 
 

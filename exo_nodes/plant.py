@@ -72,6 +72,7 @@ class PlantNode(Node):
         self.pacer, self.status = Pacer(self.run.real_time_factor), self.get_fully_qualified_name()[1:]
         self.started, self.walk_wall, self.last_wall = False, 0.0, time.monotonic()
         self.tether: Tether | None = None  # set at the start when the brake logic's service is there
+        self.untethered = False  # the tether was released (the brake logic stopped answering): warned once
         self.probe = self.create_client(GetState, f"{self.run.brake_node}/get_state")
         pub = self.create_publisher
         self.clock = pub(ClockMsg, wi.CLOCK_TOPIC, wi.CLOCK_QOS)
@@ -135,7 +136,7 @@ class PlantNode(Node):
             self.started = True
             self.pacer.restart(now, self.sim.plant.time)
             if self.request.exo and self.run.max_lead > 0.0 and self.probe.wait_for_service(timeout_sec=5.0):
-                self.tether = Tether(self.run.max_lead)
+                self.tether = Tether(self.run.max_lead, self.run.tether_timeout)
             self.get_logger().info(f"walking ({'tethered to' if self.tether else 'without a tether to'} "
                                    f"{self.probe.srv_name})" if self.request.exo else "walking")
         return self.started and not self.run.paused and self.sim.running
@@ -159,6 +160,10 @@ class PlantNode(Node):
         while sim.wait is None and sim.running and now < end and self.pacer.due(now, sim.plant.time):
             if tether is not None and tether.holds(sim.plant.time, now):
                 break
+            if tether is not None and tether.released is not None and not self.untethered:
+                self.untethered = True
+                self.get_logger().warning(f"{self.probe.srv_name} not answered within {tether.timeout:g} s: "
+                                          "the brake logic is gone; walking on with the brakes in force")
             self.publish_tick(sim.tick(now))
             if tether is not None and tether.probe(sim.plant.time):
                 self.probe.call_async(GetState.Request()).add_done_callback(self.on_probe)

@@ -155,7 +155,7 @@ def summary_status(node: str, sim: LockstepPlant, started: bool, wall: float,
                    tether: Tether | None = None) -> DiagnosticStatus:
     """The plant's progress: state (ERROR after a fall), simulated time, steps, the real-time factor over
     ``wall`` s of walking (waits included), the lockstep waits (answered, timed out, slowest answer) and
-    the tether's holds (count, wall time)."""
+    the tether's holds (count, wall time) and whether it was released (the brake logic gone)."""
     p, st = sim.plant, sim.stats
     rtf = p.time / wall if wall > 0 else 0.0
     state = (f"fell: {p.fallen}" if p.fallen else f"walked {len(p.steps)} steps" if sim.finished
@@ -165,7 +165,8 @@ def summary_status(node: str, sim: LockstepPlant, started: bool, wall: float,
     for what, table in (("answered", st.answered), ("timeouts", st.timeouts), ("slowest", st.slowest)):
         values.update({f"{what}.{k}": v for k, v in table.items()})
     if tether is not None:
-        values.update({"tether.holds": tether.held[0], "tether.held": tether.held[1]})
+        values.update({"tether.holds": tether.held[0], "tether.held": tether.held[1],
+                       "tether.released": tether.released is not None})
     return DiagnosticStatus(level=DiagnosticStatus.ERROR if p.fallen else DiagnosticStatus.OK,
                             name=f"{node}: summary", hardware_id=HARDWARE_ID, values=_values(values),
                             message=f"{state} at t = {p.time:.3f} s (real-time factor {rtf:.2f})")

@@ -157,3 +157,13 @@ def test_tether() -> None:
     t.answered(1.5)
     assert t.held == (2, 1.0) and not t.holds(0.049, 2.0)
     assert not Tether(0.0).holds(1e9, 0.0)
+
+
+def test_a_hold_longer_than_the_timeout_releases_the_tether_for_good() -> None:
+    t = Tether(0.02, timeout=1.0)
+    assert t.probe(0.01)  # never answered: the follower is gone
+    assert t.holds(0.02, 10.0) and t.holds(0.02, 10.999) and t.released is None
+    assert not t.holds(0.02, 11.0) and t.released == 11.0 and t.held == (1, 1.0)
+    assert not t.holds(5.0, 11.5) and not t.probe(5.0)  # walks on; the probe in flight is never answered
+    t.answered(12.0)  # a late answer does not re-tether
+    assert not t.holds(5.0, 12.0) and t.released == 11.0

@@ -23,6 +23,7 @@ from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
 from exo_core import brake as bk
+from exo_core.bag import open_bag
 from exo_core.closed_loop import LoopConfig, LoopResult, simulate
 from exo_core.planning import GaitPlanner, GaitRequest
 from exo_core.plant import PlantConfig
@@ -231,3 +232,33 @@ def test_signals_exit_0_while_walking(ros, processes: Processes, sig: signal.Sig
     assert report.clean and report.signals == [sig.name], str(report)
     assert any("walking at t = " in s.message for s in obs.statuses("summary"))
 
+
+
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM], ids=lambda s: s.name)
+def test_brake_logic_stopped_mid_walk_is_a_fall_in_the_bag(ros, processes: Processes, tmp_path,
+                                                            sig: signal.Signals) -> None:
+    """The brake logic stops in the second step (killed: no last word; or SIGTERM: both knees locked on
+    the way out). The tether lets go after ``tether_timeout``, the walker walks on with the brakes as last
+    commanded, and the fall that follows is reported and recorded."""
+    obs = Observer(ros)
+    bag = tmp_path / "bag"
+    monitor = processes.node("energy_monitor", "-p", f"bag:={bag}", "-p", "use_sim_time:=true")
+    brakes = processes.node("brake_logic", *BRAKE_ARGS)
+    plant = processes.node("plant", "-p", "steps:=6", "-p", "tether_timeout:=1.0", *FAST)
+    plant.wait_for_output("waits for the brake logic", timeout=30.0)
+    monitor.wait_for_output("recording", timeout=30.0)
+    obs.start()
+    obs.steps(1)
+    report = stop(brakes, sig)
+    assert report.signals[0] == sig.name, str(report)
+    summary = obs.summary("fell: ", timeout=30.0)
+    assert summary["fallen"] and float(summary["steps"]) < 6 and summary["tether.released"] in ("True", "1.0")
+    plant.wait_for_output("the brake logic is gone; walking on with the brakes in force", timeout=5.0)
+    falls = [s.message for s in obs.statuses("event") if s.level == DiagnosticStatus.ERROR]
+    assert falls == [summary["fallen"]]
+    assert stop(plant).clean and stop(monitor).clean
+    b = open_bag(bag)
+    recorded = [s for m in b.messages(["/diagnostics"]) for s in b.decode(m).status
+                if s.name == "plant: event"]
+    assert [s.message for s in recorded if s.level == 2] == falls  # ERROR (an int in the decoded bag)
+    print(f"\nbrake logic stopped by {sig.name} in step 2: {summary['fallen']}")
