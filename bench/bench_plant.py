@@ -1,47 +1,88 @@
 """Benchmark: the plant's real-time factor headless (simulated seconds per wall second), and the recorder.
 
-Target (issue 4): >= 50 headless; >= 1 in the node graph with joint states at 1 kHz sim time. Prints,
-for each walker, the median over ``--repeat`` runs of a ``--steps``-step walk of
-:class:`exo_core.plant.Plant` driven as :func:`exo_core.closed_loop.simulate` drives it (1 kHz
-contacts, the brake state machine in the loop for the exoskeleton), and the same walk of the plant
-alone (no brake logic, the paper's brake timing) as the baseline of what the loop adds. Then the
-recorder's throughput: :class:`exo_core.bag.BagWriter` (4 KiB flushed chunks, the recorder's setting)
-against a bare ``mcap`` writer with its default 1 MiB chunks, writing the same serialized JointState
-messages in the same run.
+Target (issue 4): >= 50 headless; >= 1 in the node graph with joint states at 1 kHz sim time. For each
+walker, two walks of ``--steps`` steps: :class:`exo_core.plant.Plant` driven as
+:func:`exo_core.closed_loop.simulate` drives it (1 kHz contacts, the brake state machine in the loop for
+the exoskeleton), and the plant alone (no brake logic, the paper's brake timing, ``advance(0.001)``).
+Each walk with the compiled flow (:mod:`exo_core.fastplant`, the default) and with the NumPy
+definition (``compiled=False``, the baseline), interleaved, ``--repeat`` times; medians and their
+ratio. Then where the compiled walk's wall time goes (one more, instrumented run of each): the reset
+maps (``Plant.impact`` and ``Plant._push_off``: the re-planned step and the double-support
+minimisation, once or twice per step), the brake state machine (``brake.step``), and the rest (the flow
+and the loop's Python), with the real-time factor the walk would have without the reset maps.
+Then the recorder's throughput: :class:`exo_core.bag.BagWriter` (4 KiB flushed chunks, the recorder's
+setting) against a bare ``mcap`` writer with its default 1 MiB chunks, writing the same serialized
+JointState messages in the same run.
 
-Run: ``.venv/bin/python bench/bench_plant.py [--steps N] [--repeat N] [--messages N]``.
+Run: ``.venv/bin/python bench/bench_plant.py [--steps N] [--repeat N] [--messages N]`` (with
+``PYTHONPATH=.`` to measure the working tree rather than the installed package).
 """
 
 from __future__ import annotations
 
 import argparse
+import statistics
 import tempfile
 import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
-from _timing import timed
-
 from exo_core import brake as bk
-from exo_core import fastds, fastflow
+from exo_core import fastds, fastflow, fastplant
 from exo_core.bag import BagWriter, serialize
 from exo_core.closed_loop import LoopConfig, simulate
-from exo_core.gait import GaitSolver, GaitSpec
+from exo_core.gait import GaitResult, GaitSolver, GaitSpec
 from exo_core.model import Case
 from exo_core.params import ModelParams
 from exo_core.plant import Plant, PlantConfig, PlantEventKind, other
 
 PLANT = PlantConfig()
+BRAKES = bk.BrakeConfig(debounce=0.002)
 
 
-def paper_timing_walk(solver: GaitSolver, plan, steps: int) -> float:
+def paper_timing_walk(solver: GaitSolver, plan: GaitResult, steps: int, compiled: bool = True) -> float:
     """The plant alone with the paper's brake timing; returns the simulated time walked."""
-    plant = Plant(solver, plan, PlantConfig(stand_time=0.0))
+    plant = Plant(solver, plan, PlantConfig(stand_time=0.0), compiled=compiled)
     while len(plant.steps) < steps and plant.fallen is None:
         for e in plant.advance(0.001):
             if e.kind is PlantEventKind.TOUCHDOWN:
                 plant.command_brake(e.leg, True)
                 plant.command_brake(other(e.leg), False)
     return plant.time
+
+
+def loop_walk(solver: GaitSolver, plan: GaitResult, steps: int, compiled: bool = True) -> float:
+    """The plant under the brake state machine at 1 kHz contacts; returns the simulated time walked
+    (the 1 s of standing first is not integrated and is not counted)."""
+    return simulate(solver, plan, PLANT, BRAKES, LoopConfig(steps=steps), compiled=compiled).time \
+        - PLANT.stand_time
+
+
+@contextmanager
+def stopwatch(spent: dict[str, float], calls: dict[str, int]) -> Iterator[None]:
+    """Time the reset maps and the brake state machine (wrapped while inside)."""
+    saved = {"impact": Plant.impact, "_push_off": Plant._push_off, "step": bk.step}
+
+    def wrap(name: str, fn: Callable) -> Callable:  # type: ignore[type-arg]
+        def timed_call(*args, **kwargs):  # type: ignore[no-untyped-def]
+            t0 = time.perf_counter()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                spent[name] = spent.get(name, 0.0) + time.perf_counter() - t0
+                calls[name] = calls.get(name, 0) + 1
+        return timed_call
+
+    Plant.impact = wrap("reset", saved["impact"])  # type: ignore[method-assign]
+    Plant._push_off = wrap("reset", saved["_push_off"])  # type: ignore[method-assign]
+    bk.step = wrap("brake", saved["step"])
+    try:
+        yield
+    finally:
+        Plant.impact = saved["impact"]  # type: ignore[method-assign]
+        Plant._push_off = saved["_push_off"]  # type: ignore[method-assign]
+        bk.step = saved["step"]
 
 
 def bench_recorder(n: int) -> tuple[float, float]:
@@ -80,25 +121,46 @@ def main() -> None:
     args = ap.parse_args()
     fastflow.warmup()
     fastds.warmup()
-    print(f"{'walker':6s} {'loop':34s} {'sim [s]':>8s} {'wall [s]':>9s} {'real-time factor':>17s}")
+    fastplant.warmup()
+    print(f"{'walker':6s} {'loop':34s} {'sim [s]':>8s} {'compiled [s]':>13s} {'RTF':>7s} "
+          f"{'NumPy [s]':>10s} {'RTF':>6s} {'ratio':>6s}")
+    notes = []
     for case in (Case.EXO, Case.ALONE):
         solver = GaitSolver(ModelParams(), case)
         plan = solver.solve(GaitSpec(0.5, 0.45))
-        brakes = bk.BrakeConfig(debounce=0.002)
-
-        def loop(solver: GaitSolver = solver, plan=plan, brakes: bk.BrakeConfig = brakes) -> float:
-            # 1 s of standing first: not integrated, so excluded from the walked time
-            return simulate(solver, plan, PLANT, brakes, LoopConfig(steps=args.steps)).time - PLANT.stand_time
-
-        def bare(solver: GaitSolver = solver, plan=plan) -> float:
-            return paper_timing_walk(solver, plan, args.steps)
-
-        t_loop, walked = timed(loop, args.repeat)
-        t_bare, sim = timed(bare, args.repeat)
-        for label, s_, t_ in (("plant + brake logic, 1 kHz contacts", walked, t_loop),
-                              ("plant alone, paper brake timing", sim, t_bare)):
-            print(f"{case.value:6s} {label:34s} {s_:8.3f} {t_:9.3f} {s_ / t_:17.2f}")
-    print("target: >= 50 headless (not met: the constrained flow is NumPy, ~0.3 ms per RK4 step)")
+        for label, walk in (("plant + brake logic, 1 kHz contacts", loop_walk),
+                            ("plant alone, paper brake timing", paper_timing_walk)):
+            walk(solver, plan, 1)  # first calls (compilation caches, re-planning) out of the timing
+            wall: dict[bool, list[float]] = {True: [], False: []}
+            sim = 0.0
+            for _ in range(args.repeat):  # interleaved
+                for compiled in (True, False):
+                    t0 = time.perf_counter()
+                    sim = walk(solver, plan, args.steps, compiled)
+                    wall[compiled].append(time.perf_counter() - t0)
+            t_c, t_n = statistics.median(wall[True]), statistics.median(wall[False])
+            print(f"{case.value:6s} {label:34s} {sim:8.3f} {t_c:13.3f} {sim / t_c:7.1f} {t_n:10.3f} "
+                  f"{sim / t_n:6.2f} {t_n / t_c:6.1f}")
+            spent: dict[str, float] = {}
+            calls: dict[str, int] = {}
+            with stopwatch(spent, calls):
+                t0 = time.perf_counter()
+                walk(solver, plan, args.steps, True)
+                total = time.perf_counter() - t0
+            reset, brake = spent.get("reset", 0.0), spent.get("brake", 0.0)
+            rest = total - reset - brake
+            ticks = calls.get("brake", 0)
+            notes.append(f"{case.value:6s} {label:34s}: of {total:.3f} s, reset maps {reset:.3f} s "
+                         f"({1e3 * reset / args.steps:.1f} ms per step, {calls.get('reset', 0)} calls)"
+                         + (f", brake.step {brake:.3f} s ({1e6 * brake / ticks:.1f} us per tick)"
+                            if ticks else "")
+                         + f", flow + loop {rest:.3f} s ({1e6 * rest / (1000 * sim):.1f} us per ms): "
+                         f"RTF {sim / (total - reset):.1f} without the reset maps"
+                         + (f", {sim / rest:.1f} without them and brake.step" if ticks else ""))
+    print("target: >= 50 headless")
+    print("where the compiled walk's time goes (one instrumented run each):")
+    for line in notes:
+        print("  " + line)
     ours, bare = bench_recorder(args.messages)
     print(f"recorder: BagWriter {ours:,.0f} msg/s, bare mcap writer {bare:,.0f} msg/s "
           f"(ratio {ours / bare:.2f}); JointState at 1 kHz needs 1,000 msg/s")

@@ -54,13 +54,15 @@ class LoopResult:
 
 
 def simulate(solver: GaitSolver, plan: GaitResult, plant_config: PlantConfig | None = None,
-             brake_config: bk.BrakeConfig | None = None, config: LoopConfig | None = None) -> LoopResult:
-    """Walk ``plan`` in the plant under the brake logic until ``steps`` steps, a fall or ``duration``."""
+             brake_config: bk.BrakeConfig | None = None, config: LoopConfig | None = None,
+             compiled: bool = True) -> LoopResult:
+    """Walk ``plan`` in the plant under the brake logic until ``steps`` steps, a fall or ``duration``
+    (``compiled`` False: the plant's NumPy flow, see :class:`~exo_core.plant.Plant`)."""
     cfg = config or LoopConfig()
     check(cfg)
     bcfg = brake_config or bk.BrakeConfig()
     bk.check_config(bcfg)
-    plant = Plant(solver, plan, plant_config)
+    plant = Plant(solver, plan, plant_config, compiled=compiled)
     state = bk.initial_state(0.0)
     dt = 1.0 / cfg.contact_rate
     plant_events: list[PlantEvent] = []
@@ -68,8 +70,8 @@ def simulate(solver: GaitSolver, plan: GaitResult, plant_config: PlantConfig | N
 
     def feed() -> None:
         nonlocal state
-        smp = plant.sample()
-        samples = tuple(bk.FootSample(leg, plant.time, load=smp.ground[leg][1]) for leg in bk.Leg)
+        loads = plant.foot_loads()
+        samples = tuple(bk.FootSample(leg, plant.time, load=loads[leg]) for leg in bk.Leg)
         state, cmd, events = bk.step(state, bk.Inputs(plant.time, samples), bcfg)
         brake_events.extend(events)
         for leg in bk.Leg:

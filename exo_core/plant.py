@@ -7,6 +7,10 @@ Hybrid pieces, named apart:
   may lock a knee at any angle, not only straight. The multiplier is the brake torque. The human's
   only torque is the stance ankle torque of the COP law (eqs. 15-17) of the plan's step duration.
   RK4 with the plan's step, so with the plan's brake pattern the plant retraces the plan.
+  The NumPy methods here (:meth:`Plant.flow_accel`, ``_rk4``, ``_touching``, ``_locate``,
+  ``_fall_reason``) are the definition; by default (``Plant(..., compiled=True)``) the plant runs
+  the same arithmetic compiled (:mod:`exo_core.fastplant`): every sub-step of one :meth:`Plant.advance`
+  (RK4, guard, fall checks) is one call into machine code, and the events are handled here.
 * **brake engagement**: a lock command takes effect ``brake_delay`` later (a release at once); a
   knee locked while it moves is stopped by an inelastic brake impulse (kinetic-energy metric
   projection, angular momentum about the stance ankle conserved); the energy it dissipates is
@@ -42,6 +46,7 @@ from enum import Enum
 
 import numpy as np
 
+from . import fastplant as fp
 from .brake import Leg
 from .config import check, param
 from .double_support import (
@@ -56,7 +61,7 @@ from .double_support import (
 from .errors import ExoError
 from .gait import BVPResult, GaitResult, GaitSolver
 from .model import D_MATRIX, Array, Biped, Case, swap_legs, up
-from .single_support import StanceDynamics
+from .single_support import PSI_COEFFS, StanceDynamics
 
 #: Rows C with C qdot = 0 for a locked knee: stance knee (theta1 = q2 - q1), swing knee (theta4 = q3 - q4).
 #: They equal the columns of D for Gamma1 and Gamma4, so the multipliers are the brake torques.
@@ -235,14 +240,24 @@ class Plant:
     step it solved. The exoskeleton case obeys :meth:`command_brake`; the biped alone has no
     brakes (commands are ignored). The walk starts at the plan's initial state on the left foot
     with both brakes locked except the swing knee (as the brake logic holds them in single support).
+    ``compiled`` False integrates with the NumPy definition instead of :mod:`exo_core.fastplant`
+    (the tests' reference and the benchmark's baseline).
     """
 
-    def __init__(self, solver: GaitSolver, plan: GaitResult, config: PlantConfig | None = None) -> None:
+    def __init__(self, solver: GaitSolver, plan: GaitResult, config: PlantConfig | None = None,
+                 compiled: bool = True) -> None:
         self.config = config or PlantConfig()
         check(self.config)
         self.solver = solver
         self.biped = solver.biped
         self.dyn = StanceDynamics.of(self.biped, knee_locked=False)
+        self.compiled = compiled
+        chain = self.dyn.chain
+        self._mu = np.ascontiguousarray(chain.mu, dtype=float)
+        self._con = np.ascontiguousarray(np.vstack([chain.beta, chain.inertia, PSI_COEFFS]), dtype=float)
+        self._C: dict[tuple[Leg, bool, bool], Array] = {}  # constraint rows per (stance, locked L, R)
+        self._y = np.zeros(13)  # fastplant.run's state vector
+        self._out = np.zeros(4)
         self.exo = solver.case is Case.EXO
         self.steps: list[StepRecord] = []
         self._events: list[PlantEvent] = []  # reported by the next advance()
@@ -275,6 +290,15 @@ class Plant:
         self.plan = self._next_plan
         T = self.plan.spec.step_duration
         self.h = T / self.solver.nsteps(T)
+        cfg, b = self.config, self.biped
+        # the foot of the flow's COP law and of the stance ankle's height (the zero foot of a model with
+        # pointed feet, where the model has one), as StanceDynamics and Biped.hip_from_stance take it
+        foot = getattr(b.model, "contact_foot", b.model.foot)
+        self._prm = fp.params(self.dyn.chain.g, self.dyn.chain.total_mass, foot.heel, foot.cop_end,
+                              foot.ankle_height, T, b.l_shin, b.l_thigh, self.plan.spec.step_length,
+                              cfg.scuff_depth, cfg.min_swing_fraction * T, cfg.fall_knee_flexion,
+                              cfg.fall_hip_fraction * b.leg_length, cfg.max_step_factor * T,
+                              cfg.max_release_wait, b.model.foot.ankle_height)
 
     def _planned_w0(self) -> Array:
         return np.asarray(self.solver.dyn.S @ self.plan.bvp.w0, float)
@@ -301,6 +325,15 @@ class Plant:
     def _constraints(self) -> Array:
         rows = [KNEE_ROW[self._role(leg)] for leg in (Leg.LEFT, Leg.RIGHT) if self._s.locked[leg]]
         return np.array(rows).reshape(-1, 5)
+
+    def _constraints_cached(self) -> Array:
+        """:meth:`_constraints` (C-contiguous, shared: not to be modified)."""
+        s = self._s
+        key = (s.stance, s.locked[Leg.LEFT], s.locked[Leg.RIGHT])
+        C = self._C.get(key)
+        if C is None:
+            C = self._C[key] = np.ascontiguousarray(self._constraints(), dtype=float)
+        return C
 
     def _engage_due_brakes(self, events: list[PlantEvent]) -> None:
         """Mark the knees whose engagement time has come as locked (the impulse that stops them is
@@ -378,22 +411,42 @@ class Plant:
         cfg = self.config
         flex = math.degrees(q[1] - q[0])
         if abs(flex) > cfg.fall_knee_flexion:
-            return (f"the {self._s.stance.value} (stance) knee buckled: {flex:.1f} deg "
-                    f"(limit {cfg.fall_knee_flexion:g} deg)")
+            return self._fall_text(fp.FALL_KNEE, flex)
         hip_y = float(self.biped.hip_from_stance(q)[1])
         if hip_y < cfg.fall_hip_fraction * self.biped.leg_length:
-            return f"the hip dropped to {hip_y:.3f} m"
+            return self._fall_text(fp.FALL_HIP, hip_y)
         if r[1] < 0.0:
-            if self.exo and not self._s.locked[self._s.stance]:
-                return (f"the {self._s.stance.value} (stance) knee is free under load and buckles: the "
-                        f"stance foot would leave the ground (vertical reaction {r[1]:.1f} N)")
-            return f"the stance foot would leave the ground (vertical reaction {r[1]:.1f} N)"
+            return self._fall_text(fp.FALL_LIFT, float(r[1]))
         if abs(math.degrees(q[4])) > 60.0:
-            return f"the trunk tipped over ({math.degrees(q[4]):.1f} deg)"
+            return self._fall_text(fp.FALL_TRUNK, math.degrees(q[4]))
         if self._s.t_step > cfg.max_step_factor * self.plan.spec.step_duration:
+            return self._fall_text(fp.FALL_NO_TOUCHDOWN, self._s.t_step)
+        return None
+
+    def _fall_text(self, code: int, value: float) -> str:
+        """Why the walker fell, from a fall code of :mod:`exo_core.fastplant` and the value that tripped
+        it."""
+        cfg = self.config
+        stance = self._s.stance
+        if code == fp.FALL_KNEE:
+            return (f"the {stance.value} (stance) knee buckled: {value:.1f} deg "
+                    f"(limit {cfg.fall_knee_flexion:g} deg)")
+        if code == fp.FALL_HIP:
+            return f"the hip dropped to {value:.3f} m"
+        if code == fp.FALL_LIFT:
+            if self.exo and not self._s.locked[stance]:
+                return (f"the {stance.value} (stance) knee is free under load and buckles: the "
+                        f"stance foot would leave the ground (vertical reaction {value:.1f} N)")
+            return f"the stance foot would leave the ground (vertical reaction {value:.1f} N)"
+        if code == fp.FALL_TRUNK:
+            return f"the trunk tipped over ({value:.1f} deg)"
+        if code == fp.FALL_NO_TOUCHDOWN:
             return (f"no touchdown within {cfg.max_step_factor:g} T = "
                     f"{cfg.max_step_factor * self.plan.spec.step_duration:.3f} s")
-        return None
+        if code == fp.FALL_RELEASE:
+            return (f"the {other(stance).value} knee was not released within "
+                    f"{cfg.max_release_wait:g} s of the impact")
+        raise ValueError(f"unknown fall code {code}")
 
     # -- stepping -----------------------------------------------------------------------------
     @property
@@ -443,6 +496,10 @@ class Plant:
                 events.extend(self._push_off())
                 if s.fallen is not None:
                     break
+            if self.compiled:
+                if self._flow_compiled(t_end, events):
+                    break
+                continue
             self._hold_locked(events)
             h = min(self.h, t_end - s.t)
             nxt = [when for when in s.pending.values() if when > s.t]
@@ -455,8 +512,7 @@ class Plant:
                 _, _, r, _ = self.flow_accel(0.0, s.q, s.w, C)
                 why = self._fall_reason(s.q, r)
                 if why is None and s.t - s.wait_since > self.config.max_release_wait:
-                    why = (f"the {other(s.stance).value} knee was not released within "
-                           f"{self.config.max_release_wait:g} s of the impact")
+                    why = self._fall_text(fp.FALL_RELEASE, s.t - s.wait_since)
                 if why is not None:
                     s.fallen = why
                     events.append(PlantEvent(s.t, PlantEventKind.FALL, s.stance, why))
@@ -466,13 +522,7 @@ class Plant:
                 h = self._locate(h, C)
                 q, w, dW = self._rk4(s.q, s.w, s.t_step, h, C)
                 s.q, s.w, s.t, s.t_step, s.W_ss = q, w, s.t + h, s.t_step + h, s.W_ss + dW
-                s.touchdown_pending = True
-                s.locked_at_touchdown = dict(s.locked)
-                g, d = self.touchdown_witness(s.q)
-                swing = other(s.stance)
-                events.append(PlantEvent(s.t, PlantEventKind.TOUCHDOWN, swing,
-                                         f"{swing.value} foot down at step length {d:.4f} m "
-                                         f"(ankle {1e3 * g:+.2f} mm) after {s.t_step:.4f} s"))
+                self._touchdown(events)
                 break
             s.q, s.w, s.t, s.t_step, s.W_ss = q, w, s.t + h, s.t_step + h, s.W_ss + dW
             _, _, r, _ = self.flow_accel(s.t_step, s.q, s.w, C)
@@ -481,6 +531,53 @@ class Plant:
                 s.fallen = why
                 events.append(PlantEvent(s.t, PlantEventKind.FALL, s.stance, why))
         return events
+
+    def _touchdown(self, events: list[PlantEvent]) -> None:
+        s = self._s
+        s.touchdown_pending = True
+        s.locked_at_touchdown = dict(s.locked)
+        g, d = self.touchdown_witness(s.q)
+        swing = other(s.stance)
+        events.append(PlantEvent(s.t, PlantEventKind.TOUCHDOWN, swing,
+                                 f"{swing.value} foot down at step length {d:.4f} m "
+                                 f"(ankle {1e3 * g:+.2f} mm) after {s.t_step:.4f} s"))
+
+    def _flow_compiled(self, t_end: float, events: list[PlantEvent]) -> bool:
+        """The loop body of :meth:`advance` compiled: every sub-step up to ``t_end`` or the next brake
+        engagement in one call of :func:`exo_core.fastplant.run`, brake impulses applied here when it
+        asks for one. True when the flow stopped at a touchdown or a fall."""
+        s = self._s
+        y = self._y
+        check_first = True
+        while True:
+            t_stop = t_end
+            for when in s.pending.values():
+                if s.t < when < t_stop:
+                    t_stop = when
+            awaiting = s.awaiting_release
+            y[:5] = s.q
+            y[5:10] = s.w
+            y[fp.Y_T], y[fp.Y_TSTEP], y[fp.Y_W] = s.t, s.t_step, s.W_wait if awaiting else s.W_ss
+            status = fp.run(y, self._constraints_cached(), t_stop, self.h, awaiting, check_first,
+                            s.wait_since, self._mu, self._con, self._prm, self._out)
+            s.q, s.w = y[:5].copy(), y[5:10].copy()
+            s.t, s.t_step = float(y[fp.Y_T]), float(y[fp.Y_TSTEP])
+            if awaiting:
+                s.W_wait = float(y[fp.Y_W])
+            else:
+                s.W_ss = float(y[fp.Y_W])
+            if status != fp.IMPULSE:
+                break
+            self._hold_locked(events)
+            check_first = False
+        if status == fp.TOUCHDOWN:
+            self._touchdown(events)
+            return True
+        if status == fp.FALL:
+            s.fallen = self._fall_text(int(self._out[0]), float(self._out[1]))
+            events.append(PlantEvent(s.t, PlantEventKind.FALL, s.stance, s.fallen))
+            return True
+        return False
 
     def _locate(self, h: float, C: Array) -> float:
         """Smallest sub-step (bisection, 1e-9 s) after which the guard holds."""
@@ -696,7 +793,11 @@ class Plant:
         """The joint state, torques, ground reactions and stick figure now."""
         s = self._s
         C = self._constraints()
-        a, lam, r, g5 = self.flow_accel(s.t_step, s.q, s.w, C)
+        if self.compiled:
+            a, lam, r, g5 = fp.accel(s.t_step, s.q, s.w, self._constraints_cached(), self._mu, self._con,
+                                     self._prm)
+        else:
+            a, lam, r, g5 = self.flow_accel(s.t_step, s.q, s.w, C)
         if s.standing:  # held still by the person: the weight on both feet, no joint torque reported
             lam, g5 = np.zeros(len(C)), 0.0
             r = np.array([0.0, 0.5 * self.biped.total_mass * self.biped.gravity])
@@ -725,6 +826,20 @@ class Plant:
                            {st: (float(r[0]), float(r[1])), sw: self._swing_ground(r)}, dict(s.locked),
                            {k: (float(p[0]), float(p[1])) for k, p in pts.items()}, s.fallen)
 
+
+    def foot_loads(self) -> dict[Leg, float]:
+        """The vertical ground force on each foot now, N: ``sample().ground[leg][1]`` without the rest
+        of the sample (what a contact-based brake logic reads)."""
+        s = self._s
+        if s.standing:
+            half = 0.5 * self.biped.total_mass * self.biped.gravity
+            return {s.stance: half, other(s.stance): half}
+        if self.compiled:
+            _, _, r, _ = fp.accel(s.t_step, s.q, s.w, self._constraints_cached(), self._mu, self._con,
+                                  self._prm)
+        else:
+            _, _, r, _ = self.flow_accel(s.t_step, s.q, s.w, self._constraints())
+        return {s.stance: float(r[1]), other(s.stance): self._swing_ground(r)[1]}
 
     def _swing_ground(self, r: Array) -> tuple[float, float]:
         """Ground force on the swing foot: none in the air; while standing, or at a pending
