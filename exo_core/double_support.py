@@ -27,6 +27,14 @@ Notes on the paper's text, decided here:
 * Brake impulses (I1^- and I4, I4^+ with the exoskeleton) cost the human nothing (eq. 40); I4 of
   the passive impact is a brake impulse and exists only with the exoskeleton.
 
+Pointed feet (``ModelParams.feet``; §2.3: "in double-support for a biped with pointed feet it is
+possible to apply torques only in the hip- and knee-joints of both legs"): the ankle impulses
+I5^- and I6^+ are not unknowns and the equations that tie them to the COP, (22) and (29), are
+dropped; the ground impulses act at the shins' end points. Everything else is the same: the three
+sub-phases, (21), (23)-(28), the constraints (43)/(44), and the energy (33)/(41) without its ankle
+terms. Unknowns and equations: 29 and 27 with the exoskeleton, 28 and 25 alone, so the solution
+set keeps its dimension (2 / 3) and is minimised in the same way.
+
 The energy is continuous but not smooth, and has local minima; the minimiser is a global grid
 search over the feasible polytope followed by zooming and a local polish (see
 :func:`solve_double_support`); tests compare it with a much denser independent search.
@@ -110,31 +118,39 @@ def joint_energy(impulse: Array, before: Array, after: Array) -> Array:
 
 
 class Layout:
-    """Index layout of the unknown vector z for one case."""
+    """Index layout of the unknown vector z for one case.
 
-    def __init__(self, case: Case, brakes: DSBrakes | None = None) -> None:
+    ``ankles=False`` (pointed feet): no ankle impulses I5^-, I6^+ among the unknowns.
+    ``joints_minus`` / ``joints_plus`` are the 0-based joints (columns of D) of the impulses
+    ``Im`` / ``Ip``, in order.
+    """
+
+    def __init__(self, case: Case, brakes: DSBrakes | None = None, ankles: bool = True) -> None:
         brakes = brakes or DSBrakes.of(case)
+        self.ankles = ankles
+        self.joints_minus = [0, 1, 2, 3, 4] if ankles else [0, 1, 2, 3]
+        self.joints_plus = [0, 1, 2, 3, 5] if ankles else [0, 1, 2, 3]
         names: list[str] = [f"v_minus[{i}]" for i in range(7)]
-        names += ["I1m", "I2m", "I3m", "I4m", "I5m", "Ir1x_m", "Ir1y_m"]
+        names += [f"I{j + 1}m" for j in self.joints_minus] + ["Ir1x_m", "Ir1y_m"]
         names += [f"v_plus[{i}]" for i in range(7)]
         if brakes.knee2_impact:
             names += ["I4_impact"]
         if brakes.knee1_impact:
             names += ["I1_impact"]
         names += ["Ir2x", "Ir2y"]
-        names += ["I1p", "I2p", "I3p", "I4p", "I6p", "Ir2x_p", "Ir2y_p"]
+        names += [f"I{j + 1}p" for j in self.joints_plus] + ["Ir2x_p", "Ir2y_p"]
         self.names = names
         self.index = {n: i for i, n in enumerate(names)}
         self.size = len(names)
         self.vm = slice(0, 7)
-        self.Im = [self.index[f"I{k}m"] for k in range(1, 6)]
+        self.Im = [self.index[f"I{j + 1}m"] for j in self.joints_minus]
         self.Irm = [self.index["Ir1x_m"], self.index["Ir1y_m"]]
         s = self.index["v_plus[0]"]
         self.vp = slice(s, s + 7)
         self.I4 = self.index.get("I4_impact")
         self.I1 = self.index.get("I1_impact")
         self.Ir2 = [self.index["Ir2x"], self.index["Ir2y"]]
-        self.Ip = [self.index[n] for n in ("I1p", "I2p", "I3p", "I4p", "I6p")]
+        self.Ip = [self.index[f"I{j + 1}p"] for j in self.joints_plus]
         self.Irp = [self.index["Ir2x_p"], self.index["Ir2y_p"]]
         self.velocity = list(range(0, 7)) + list(range(s, s + 7))
 
@@ -151,9 +167,11 @@ class DSResult:
     v_minus: Array = field(default_factory=lambda: np.full(7, np.nan))
     v_plus: Array = field(default_factory=lambda: np.full(7, np.nan))
     v_after: Array = field(default_factory=lambda: np.full(7, np.nan))
-    impulses_minus: Array = field(default_factory=lambda: np.full(6, np.nan))  # I1..I6 at T^- (I6 = 0)
+    impulses_minus: Array = field(default_factory=lambda: np.full(6, np.nan))  # I1..I6 at T^- (I6 = 0;
+    # I5 = 0 too with pointed feet)
     impulse_knee2_impact: float = 0.0  # I4 (brake) at the passive impact, exo only
-    impulses_plus: Array = field(default_factory=lambda: np.full(6, np.nan))  # I1..I6 at T^+ (I5 = 0)
+    impulses_plus: Array = field(default_factory=lambda: np.full(6, np.nan))  # I1..I6 at T^+ (I5 = 0;
+    # I6 = 0 too with pointed feet)
     ground_minus: Array = field(default_factory=lambda: np.full(2, np.nan))  # I_r1^- (x, y)
     ground_impact: Array = field(default_factory=lambda: np.full(2, np.nan))  # I_r2 (x, y)
     ground_plus: Array = field(default_factory=lambda: np.full(2, np.nan))  # I_r2^+ (x, y)
@@ -185,7 +203,8 @@ class DoubleSupportProblem:
         self.case = biped.case
         self.options = options or DSOptions()
         self.brakes = brakes = self.options.brakes or DSBrakes.of(biped.case)
-        self.layout = L = Layout(biped.case, brakes)
+        self.ankles = ankles = not biped.model.pointed_feet
+        self.layout = L = Layout(biped.case, brakes, ankles)
         self.x = np.asarray(x, float)
         self.vb = np.asarray(v_before, float)
         self.va = np.asarray(v_after, float)
@@ -207,14 +226,15 @@ class DoubleSupportProblem:
         n = L.size
         E = np.zeros((7, n))  # (21)
         E[:, L.vm] = A
-        E[:, L.Im] = -D[:, 0:5]
+        E[:, L.Im] = -D[:, L.joints_minus]
         E[:, L.Irm] = -J1.T
         add(E, A @ self.vb, "21")
-        e = np.zeros(n)  # (22)
-        e[L.Im[4]] = 1.0
-        e[L.Irm[1]] = -foot.cop_end
-        e[L.Irm[0]] = -foot.ankle_height
-        add(e, np.zeros(1), "22")
+        if ankles:  # (22); with pointed feet there is no ankle impulse to tie to the COP
+            e = np.zeros(n)
+            e[L.Im[4]] = 1.0
+            e[L.Irm[1]] = -foot.cop_end
+            e[L.Irm[0]] = -foot.ankle_height
+            add(e, np.zeros(1), "22")
         E = np.zeros((2, n))  # (23)
         E[:, L.vm] = J1
         add(E, np.zeros(2), "23")
@@ -246,14 +266,15 @@ class DoubleSupportProblem:
         add(E, np.zeros(2), "27")
         E = np.zeros((7, n))  # (28)
         E[:, L.vp] = -A
-        E[:, L.Ip] = -D[:, [0, 1, 2, 3, 5]]
+        E[:, L.Ip] = -D[:, L.joints_plus]
         E[:, L.Irp] = -J2.T
         add(E, -A @ self.va, "28")
-        e = np.zeros(n)  # (29)
-        e[L.Ip[4]] = 1.0
-        e[L.Irp[1]] = foot.heel
-        e[L.Irp[0]] = -foot.ankle_height
-        add(e, np.zeros(1), "29")
+        if ankles:  # (29)
+            e = np.zeros(n)
+            e[L.Ip[4]] = 1.0
+            e[L.Irp[1]] = foot.heel
+            e[L.Irp[0]] = -foot.ankle_height
+            add(e, np.zeros(1), "29")
         self.E = np.vstack(rows)
         self.f = np.concatenate(rhs)
         U, sv, Vt = np.linalg.svd(self.E)
@@ -277,16 +298,16 @@ class DoubleSupportProblem:
         self.theta_b = D.T @ self.vb
         self.theta_a = D.T @ self.va
         Im = np.zeros((6, n))
-        for k, idx in enumerate(L.Im):
+        for k, idx in zip(L.joints_minus, L.Im, strict=True):
             Im[k, idx] = 1.0
         Ip = np.zeros((6, n))
-        for k, idx in zip((0, 1, 2, 3, 5), L.Ip, strict=True):
+        for k, idx in zip(L.joints_plus, L.Ip, strict=True):
             Ip[k, idx] = 1.0
         self.F_theta_minus, self.F_theta_plus, self.F_Im, self.F_Ip = th_minus, th_plus, Im, Ip
         # Joints whose impulses are the human's (0-based joint index).
         b = self.brakes
-        self.human_minus = [1, 2, 3, 4] if b.knee1_minus else [0, 1, 2, 3, 4]
-        self.human_plus = [0, 1, 2, 5] if b.knee2_plus else [0, 1, 2, 3, 5]
+        self.human_minus = [j for j in L.joints_minus if not (j == 0 and b.knee1_minus)]
+        self.human_plus = [j for j in L.joints_plus if not (j == 3 and b.knee2_plus)]
         # Inequalities G z <= g
         G: list[Array] = []
         gv: list[float] = []
@@ -541,9 +562,9 @@ def _result(prob: DoubleSupportProblem, p: Array, z: Array, evals: int, lo: Arra
     L = prob.layout
     em, ep = prob.energy_terms(z)
     Im = np.zeros(6)
-    Im[:5] = z[L.Im]
+    Im[L.joints_minus] = z[L.Im]
     Ip = np.zeros(6)
-    Ip[[0, 1, 2, 3, 5]] = z[L.Ip]
+    Ip[L.joints_plus] = z[L.Ip]  # the ankle entries stay exactly 0 with pointed feet
     gm, gi, gpl = z[L.Irm], z[L.Ir2], z[L.Irp]
     at_box = np.flatnonzero(np.abs(z) > prob.cap * 0.999)
     near_box = bool(at_box.size)

@@ -9,6 +9,12 @@ Why numba (README, "Dependencies"): one gait solution needs ~10-30 shooting inte
 stiff-free 10-state ODE; in numpy each right-hand side costs ~35 us of interpreter overhead for
 ~1 us of arithmetic. Compiling the whole integrator removes that overhead without C sources or a
 build step; ``cache=True`` keeps the compiled code between runs.
+
+Pointed feet (``ModelParams.feet``): the kernels take the zero foot (heel = cop_end = ly = 0,
+``ModelParams.contact_foot``). Then l_x = 0 and every COP-law term is a product with an exact 0.0,
+so Gamma5 = 0 exactly and the flow is bit-for-bit the passive one (``ankle=False``): the kernels
+without an ``ankle`` flag (``segments``, ``shoot_with_jacobian``, ``sample``) serve both models. A
+test checks the bit-for-bit equality and the agreement with the NumPy flow.
 """
 
 from __future__ import annotations

@@ -5,8 +5,8 @@ reports the exoskeleton's economy ``(W_alone - W_exo) / W_alone``.
 
 Boundary configurations (§3.1): both legs straight, trunk at ``trunk_angle`` (-3 deg), the stance
 leg (leg 1) in front at t = 0 and behind at t = T (legs swapped), both ankles at the ankle height
-``l_y`` and ``L`` apart. With straight legs of length l the leg angles are +-alpha, sin(alpha) =
-L / (2 l).
+``l_y`` (0 with pointed feet) and ``L`` apart. With straight legs of length l the leg angles are
++-alpha, sin(alpha) = L / (2 l).
 
 The BVP (5 unknown initial rates alone, 4 with the locked stance knee) is solved by shooting with
 a damped Newton method; the Jacobian is the central finite difference of whole compiled RK4
@@ -18,6 +18,14 @@ flexes), expressed in units of alpha/T so they scale with the step, and every co
 classified by its features (:class:`Features`). A warm start from a neighbouring solution is
 tried first; it is accepted only if it stays human-like (so a sweep reports a fold instead of
 silently jumping branches).
+
+Pointed feet (``ModelParams.feet``, §2.3): the same BVP with Gamma5 = 0 (the compiled flow gets
+the zero foot, :attr:`ModelParams.contact_foot`, for which the COP-law torque vanishes exactly), the
+same unknowns and equations (5 alone, 4 with the locked knee: the stance leg pivots on its point as
+it pivoted on the fixed flat foot), the same admissibility checks with the ground at the shin's end
+(the "COP inside the foot" check is reported as not applicable, passed), and W_ss = 0: no actuated
+joint works in the single support. The double support drops the ankle impulses (see
+:mod:`exo_core.double_support`).
 """
 
 from __future__ import annotations
@@ -209,8 +217,9 @@ class GaitSolver:
         self.biped = Biped(model, case)
         self.dyn = StanceDynamics.of(self.biped, knee_locked=case is Case.EXO)
         ch = self.dyn.chain
-        f = model.foot
+        f = model.contact_foot  # pointed feet: the zero foot, so the compiled COP law gives Gamma5 = 0
         self._consts = (ch.mu, ch.beta, ch.inertia, ch.g, ch.total_mass, f.heel, f.cop_end, f.ankle_height)
+        self._ankle = self.dyn.ankle_actuated  # False with pointed feet: the compiled flow skips the ankle
         self.last: BVPResult | None = None  # the last human-like solution (warm start of the next)
         self._recorded: tuple[tuple[GaitSpec, bytes], Array] | None = None
 
@@ -263,7 +272,7 @@ class GaitSolver:
             return states if record else states[-1:]
         _, p0, _ = self.boundary(spec, start)
         out = np.asarray(fastflow.integrate(p0, w0, spec.step_duration, self.nsteps(spec.step_duration),
-                                            *self._consts, True, record))
+                                            *self._consts, self._ankle, record))
         if record:
             self._recorded = (key, out)
         return out
@@ -576,8 +585,9 @@ class GaitSolver:
         g1 = self.dyn.brake_torques(P, W, a)
         q = self.dyn.angles(P)
         qd = self.dyn.angles(W)
-        clear = self.dyn.swing_ankle(q.T)[1] - self.model.foot.ankle_height
-        cop = cop_abscissa(t / T, self.model.foot.heel, self.model.foot.cop_end)
+        foot = self.model.contact_foot
+        clear = self.dyn.swing_ankle(q.T)[1] - foot.ankle_height
+        cop = cop_abscissa(t / T, foot.heel, foot.cop_end)  # identically 0 with pointed feet
         return Trajectory(t, q, qd, r, g5, g1, clear, np.asarray(cop))
 
     def checks(self, spec: GaitSpec, traj: Trajectory, feat: Features) -> list[Check]:
@@ -591,15 +601,21 @@ class GaitSolver:
             ratio = np.where(traj.r[:, 1] > 0, np.abs(traj.r[:, 0]) / traj.r[:, 1], np.inf)
         mu_need = float(ratio.max())
         foot = self.model.foot
+        if self.model.pointed_feet:  # no foot: the COP is the contact point, l_x = 0 throughout
+            cop_check = Check("COP inside the foot", float(np.abs(traj.cop).max()), "m", True,
+                              "not applicable: pointed feet, the COP is the contact point")
+        else:
+            inside = bool(traj.cop.min() >= -foot.heel - 1e-12 and traj.cop.max() <= foot.cop_end + 1e-12)
+            cop_check = Check("COP inside the foot", float(traj.cop.max()), "m", inside,
+                              f"in [-l_f, L_f] = [{-foot.heel:g}, {foot.cop_end:g}] "
+                              "(by construction of eq. 15)")
         out = [
             Check("min vertical ground reaction", ry_min, "N", ry_min > 0.0, "> 0 (no take-off)"),
             Check("min swing-foot clearance", clear_min, "m", clear_min > -tol,
                   f"> {-tol:g} over 0 < t < T (swing foot above the ground)"),
             Check("swing knee bends forward", float(th4[inner].min()), "deg", bool(th4[inner].min() >= -0.5)
                   and feat.swing_knee_max > 0.0, "flexion >= 0 over 0 < t < T"),
-            Check("COP inside the foot", float(traj.cop.max()), "m",
-                  bool(traj.cop.min() >= -foot.heel - 1e-12 and traj.cop.max() <= foot.cop_end + 1e-12),
-                  f"in [-l_f, L_f] = [{-foot.heel:g}, {foot.cop_end:g}] (by construction of eq. 15)"),
+            cop_check,
         ]
         mu = self.options.friction
         out.append(Check("friction coefficient needed (single support)", mu_need, "",

@@ -17,7 +17,10 @@ Conventions (chosen here; the paper does not fix them — see README "Model and 
   theta3 = q5 - q3 (hip 2), theta4 = q3 - q4 (knee 2), theta5 = q1 (ankle 1, flat foot),
   theta6 = q4 (ankle 2). Torque Gamma_i does virtual work Gamma_i * d theta_i, hence the D of eq. 7.
 * The contact point of leg i is its ankle: the massless foot transmits the ground force to the
-  ankle plus the ankle torque (eq. 10), which enters through the column D5 or D6.
+  ankle plus the ankle torque (eq. 10), which enters through the column D5 or D6. With pointed
+  feet (``ModelParams.feet``, the authors' earlier model, §2.3) the same point, the shin's end,
+  touches the ground and no ankle torque acts (Gamma5 = Gamma6 = 0): A(x), h, D and the contact
+  Jacobians are unchanged, only the stance ankle sits at ground height instead of l_y above it.
 
 Every point of the mechanism is ``p = base + sum_j c_j e(q_j)`` with constant coefficients;
 for such planar chains the inertia matrix is ``mu_ij cos(q_i - q_j)`` and the bias forces are
@@ -245,7 +248,8 @@ class Biped:
     """The walker of one case (alone / exo) built from :class:`ModelParams`.
 
     ``full`` is the floating 7-DOF model of eq. (2) (base = hip). ``D`` is eq. (7).
-    Contact points are the ankles; ``contact_jacobian(x, leg)`` is J_r1 / J_r2.
+    Contact points are the ankles (the shins' end points, also with pointed feet);
+    ``contact_jacobian(x, leg)`` is J_r1 / J_r2.
     """
 
     def __init__(self, model: ModelParams, case: Case) -> None:
@@ -350,8 +354,8 @@ class Biped:
 
     def hip_from_stance(self, q: Array, ankle: Array | None = None) -> Array:
         """Hip position (2,) + q.shape[1:] for angles q (5,) or (5, K) with the stance ankle at ``ankle``
-        (default (0, l_y))."""
-        base = np.array([0.0, self.model.foot.ankle_height]) if ankle is None else np.asarray(ankle)
+        (default (0, l_y); (0, 0) with pointed feet, whose shin end is on the ground)."""
+        base = np.array([0.0, self.model.contact_foot.ankle_height]) if ankle is None else np.asarray(ankle)
         base = base.reshape((2,) + (1,) * (np.ndim(q) - 1))
         return np.asarray(base + self.l_shin * up(q[Q1]) + self.l_thigh * up(q[Q2]))
 

@@ -24,6 +24,17 @@ Decisions where the paper is ambiguous (also in the README, "Model and the choic
 * **Combination.** A human link and the exoskeleton link strapped to it are one rigid body:
   masses add, the centre of mass is the mass-weighted mean, the inertia about it follows from
   the parallel-axis theorem.
+* **Pointed feet** (``feet: pointed``, :class:`FeetModel`). §2.3, last paragraph: in the authors'
+  earlier work [25] the biped has no feet; it is described by "the same vector (1) of the
+  generalized coordinates" and "the mathematical model is also the same (see matrix equation
+  (2))", but with Gamma5 = Gamma6 = 0, and in the double support only hip and knee impulses. We
+  follow that literally: the links, their lengths and inertias, A(x), h(x, xdot) and the contact
+  Jacobians (of the shin's end point, the ankle joint of the flat-feet model) are unchanged; the
+  shin keeps its length l_s and its end point touches the ground, i.e. the ankle height l_y is
+  dropped (the walker stands l_y lower; the dynamics do not depend on the height of the hip, so
+  nothing else changes). The foot geometry (``foot``) is then ignored: :attr:`ModelParams.contact_foot`
+  is the zero foot (l_f = L_f = l_y = 0), the COP is the contact point, and the COP law's torque
+  Gamma5 = l_x r_y + l_y r_x (eq. 17) and the ankle impulses of eqs. (22), (29) vanish.
 """
 
 from __future__ import annotations
@@ -51,6 +62,13 @@ class PayloadPlacement(Enum):
 
     TRUNK_AXIS = "trunk_axis"  # on the trunk axis, ``offset`` above the hip, moves with the trunk
     HIP = "hip"  # at the hip joint (offset ignored)
+
+
+class FeetModel(Enum):
+    """Which feet the walker has (see module docstring, "Pointed feet")."""
+
+    FLAT = "flat"  # massless flat feet with the COP law of eqs. (15)-(17) (the paper's model)
+    POINTED = "pointed"  # point contact at the shin's end, no ankle torques (the authors' earlier model [25])
 
 
 @dataclass(frozen=True)
@@ -116,6 +134,8 @@ class ModelParams:
     gravity: float = param(9.81, "gravitational acceleration", "m/s^2", 0.0, 30.0, lo_open=True)
     inertia_reference: InertiaReference = param(InertiaReference.AS_PRINTED_WHERE_POSSIBLE,
                                                 "reading of Table 1's inertia column")
+    feet: FeetModel = param(FeetModel.FLAT, "flat (massless feet, COP law, ankle torques) or pointed (point "
+                            "contact at the shin's end, no ankle torques; the foot geometry is then ignored)")
 
     def __post_init__(self) -> None:
         check(self)
@@ -132,9 +152,20 @@ class ModelParams:
                 raise ParameterError(
                     f"exo.{part}.length must equal human.{part}.length ({h:g} m): the exoskeleton has the "
                     f"human's shape and its joints coincide with the human's, got {e:g}.")
-        if self.foot.heel + self.foot.cop_end <= 0.0:
+        if self.foot.heel + self.foot.cop_end <= 0.0 and not self.pointed_feet:
             raise ParameterError("foot.heel + foot.cop_end must be > 0 m (the COP must travel along "
-                                 "the sole).")
+                                 "the sole), or feet must be 'pointed'.")
+
+    @property
+    def pointed_feet(self) -> bool:
+        """True for the pointed-feet model (no ankle torques, point contact at the shin's end)."""
+        return self.feet is FeetModel.POINTED
+
+    @property
+    def contact_foot(self) -> Foot:
+        """The foot geometry the mechanics sees: ``foot`` with flat feet; with pointed feet the zero foot
+        (l_f = L_f = l_y = 0: the contact point is the shin's end, on the ground, and it is the COP)."""
+        return POINT_FOOT if self.pointed_feet else self.foot
 
     @property
     def leg_length(self) -> float:
@@ -154,6 +185,10 @@ class ModelParams:
         parts = {k: replace(getattr(self.exo, k), mass=getattr(self.exo, k).mass * scale,
                             inertia=getattr(self.exo, k).inertia * scale) for k in ("shin", "thigh", "trunk")}
         return replace(self, exo=Body(**parts))
+
+
+#: The foot of :attr:`ModelParams.contact_foot` with pointed feet: no heel, no toe, no ankle height.
+POINT_FOOT = Foot(heel=0.0, cop_end=0.0, ankle_height=0.0)
 
 
 def centroidal_inertia(seg: Segment, about_joint: bool) -> float:

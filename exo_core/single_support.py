@@ -6,6 +6,12 @@ locked by the exoskeleton brake, eq. 14, with ``phi = q1 = q2``). The only human
 stance ankle torque Gamma5 = l_x r_1y + l_y r_1x (eq. 17), whose COP abscissa l_x follows
 ``psi(t/T)`` from the heel (-l_f) to L_f (eq. 15).
 
+Pointed feet (``ModelParams.feet``, the authors' earlier model, §2.3): the stance leg pivots freely
+on the shin's end point; Gamma5 = 0, so there is no COP law (the COP is the contact point) and the
+flow is the passive pinned chain. The reduced coordinates and so the BVP's unknowns are the same
+(5 initial rates alone, 4 with the locked knee, for as many final angles): a flat foot fixed on the
+ground already made the stance ankle a pivot, only one whose torque followed the COP law.
+
 Naming: the *flow* is :func:`flow_rhs`; the touchdown *guard* (swing-ankle height witness) is
 :func:`swing_clearance`; the *reset map* (impact) lives in :mod:`exo_core.double_support`.
 """
@@ -60,14 +66,19 @@ class StanceDynamics:
         """Number of reduced coordinates (5 or 4)."""
         return self.chain.na
 
+    @property
+    def ankle_actuated(self) -> bool:
+        """True when the stance ankle carries the COP-law torque (flat feet); False with pointed feet."""
+        return not self.biped.model.pointed_feet
+
     def accel(self, t: float, p: Array, w: Array, T: float, ankle_torque: bool = True) \
             -> tuple[Array, Array, float]:
         """Accelerations, ground reaction r1 (2,) and ankle torque Gamma5 at time t.
 
         With ``ankle_torque=False`` Gamma5 = 0 (a passive pinned chain; used to check energy
-        conservation).
+        conservation). With pointed feet Gamma5 = 0 always (the point contact carries no torque).
         """
-        if ankle_torque:
+        if ankle_torque and self.ankle_actuated:
             M, rhs, k, k0 = self.folded(t, p, w, T)
             a = np.asarray(np.linalg.solve(M, rhs), dtype=float)
             gamma5 = float(k @ a + k0)
@@ -89,7 +100,7 @@ class StanceDynamics:
         rhs = -ch.bias(p, w)
         beta = ch.beta
         sq, cq = np.sin(p), np.cos(p)
-        foot = self.biped.model.foot
+        foot = self.biped.model.contact_foot  # the zero foot with pointed feet: k = 0, k0 = 0
         lx = float(cop_abscissa(min(max(t / T, 0.0), 1.0), foot.heel, foot.cop_end))
         ly = foot.ankle_height
         # r = sum_j beta_j (pdd_j e_perp_j - w_j^2 e_j) + m g y
@@ -155,7 +166,8 @@ class StanceDynamics:
         return np.asarray(np.tensordot(p, self.S.T, axes=([-1], [0])))
 
     def swing_ankle(self, q: Array) -> Array:
-        """Swing-ankle position (2,) + q.shape[1:] for q (5,) or (5, K), stance ankle at (0, l_y)."""
+        """Swing-ankle position (2,) + q.shape[1:] for q (5,) or (5, K), stance ankle at (0, l_y)
+        ((0, 0) with pointed feet)."""
         b = self.biped
         hip = b.hip_from_stance(q)
         return np.asarray(hip - b.l_thigh * up(q[2]) - b.l_shin * up(q[3]))
@@ -165,6 +177,6 @@ def swing_clearance(dyn: StanceDynamics, q: Array) -> float:
     """Guard / touchdown witness: height of the swing ankle above its ground height l_y, m.
 
     The massless foot can be re-oriented instantly, so the sole clears the floor when this is
-    positive.
+    positive. With pointed feet the ground height of the shin's end is 0: this is its height.
     """
-    return float(dyn.swing_ankle(q)[1] - dyn.biped.model.foot.ankle_height)
+    return float(dyn.swing_ankle(q)[1] - dyn.biped.model.contact_foot.ankle_height)
