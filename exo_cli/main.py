@@ -9,6 +9,7 @@ import argparse
 import json
 import math
 import sys
+from dataclasses import replace
 from typing import Any, NoReturn
 
 from exo_cli.bag_commands import add_bag_parsers
@@ -21,7 +22,7 @@ from exo_cli.study_commands import add_study_parsers
 from exo_core.errors import ExoError
 from exo_core.gait import Comparison, GaitResult, GaitSolver, GaitSpec, SolverOptions
 from exo_core.model import Case
-from exo_core.params import ModelParams, load_model
+from exo_core.params import FeetModel, ModelParams, load_model
 
 PAPER_ECONOMY = 0.28  # §5.2: "approximately 28%" at L = 0.5 m, T = 0.5 s
 
@@ -50,10 +51,12 @@ def _num(x: float) -> Any:
 
 
 def model_from_args(args: argparse.Namespace) -> ModelParams:
-    """The model of ``--model FILE`` (else the paper's), with ``--payload-mass`` applied."""
+    """The model of ``--model FILE`` (else the paper's), with ``--payload-mass`` and ``--feet`` applied."""
     model = load_model(args.model) if getattr(args, "model", None) else ModelParams()
     if getattr(args, "payload_mass", None) is not None:
         model = model.with_payload(mass=args.payload_mass)
+    if getattr(args, "feet", None) is not None:
+        model = replace(model, feet=FeetModel(args.feet))
     return model
 
 
@@ -113,7 +116,7 @@ def print_comparison(model: ModelParams, spec: GaitSpec, results: dict[str, Gait
     print(f"Ballistic gait, L = {spec.step_length:g} m, T = {spec.step_duration:g} s, "
           f"trunk {spec.trunk_angle:g} deg;"
           f" payload {p.mass:g} kg at {p.offset:g} m ({p.placement.value});"
-          f" inertia reading: {model.inertia_reference.value}")
+          f" inertia reading: {model.inertia_reference.value}; {model.feet.value} feet")
     cases = list(results)
     width = 14
     print()
@@ -134,7 +137,10 @@ def print_comparison(model: ModelParams, spec: GaitSpec, results: dict[str, Gait
         for c in cases:
             ch = results[c].checks[i]
             value = _fmt(ch.value, ".4g") + (" " + ch.unit if ch.unit else "")
-            row += f"{value:>14s} {'ok' if ch.passed else 'FAIL':4s}"
+            verdict = "ok" if ch.passed else "FAIL"
+            if ch.requirement.startswith("not applicable"):
+                verdict = "n/a"
+            row += f"{value:>14s} {verdict:4s}"
         print(row)
     for c in cases:
         r = results[c]
@@ -163,7 +169,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
         doc: dict[str, Any] = {"step_length": spec.step_length, "step_duration": spec.step_duration,
                                "trunk_angle_deg": spec.trunk_angle, "payload_mass": model.payload.mass,
                                "inertia_reference": model.inertia_reference.value,
-                               "friction": options.friction}
+                               "feet": model.feet.value, "friction": options.friction}
         doc.update({k: result_json(v) for k, v in results.items()})
         if comp is not None:
             doc["economy"] = _num(comp.economy)
@@ -194,6 +200,12 @@ def build_parser() -> Parser:
     add_model_args(s)
     s.add_argument("--case", choices=["both", "alone", "exo"], default="both",
                    help="which walker (default both)")
+    s.add_argument("--feet", choices=[f.value for f in FeetModel], default=None,
+                   help="flat: massless flat feet with the COP law (the paper's model); pointed: point "
+                        "contact, no ankle torques (the authors' earlier model). Default: the model "
+                        "file's, else flat")
+    s.add_argument("--pointed-feet", dest="feet", action="store_const", const=FeetModel.POINTED.value,
+                   help="same as --feet pointed")
     s.add_argument("--json", action="store_true", help="print one JSON object (entries 'alone', 'exo')")
     s.set_defaults(func=cmd_solve)
     add_study_parsers(sub)
