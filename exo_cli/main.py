@@ -14,6 +14,7 @@ from typing import Any, NoReturn
 
 from exo_cli.bag_commands import add_bag_parsers
 from exo_cli.launch_command import add_launch_parser
+from exo_cli.map_command import add_map_parser
 from exo_cli.report_command import add_report_parser
 from exo_cli.run_command import add_run_parser
 from exo_cli.scenario_command import add_scenario_parser
@@ -209,6 +210,7 @@ def build_parser() -> Parser:
     s.add_argument("--json", action="store_true", help="print one JSON object (entries 'alone', 'exo')")
     s.set_defaults(func=cmd_solve)
     add_study_parsers(sub)
+    add_map_parser(sub)
     add_report_parser(sub)
     add_run_parser(sub)
     add_launch_parser(sub)

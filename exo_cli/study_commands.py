@@ -12,12 +12,14 @@ import math
 import sys
 import time
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any
 
 from exo_core.errors import ExoError
 from exo_core.gait import SolverOptions
 from exo_core.params import ModelParams, load_model
 from exo_core.study import (
+    STORE_NAME,
     Claim,
     SweepPoint,
     claim_line,
@@ -35,9 +37,14 @@ def add_study_parsers(sub: Any) -> None:
     p = sub.add_parser("sweep", help="solve the sweeps of §5.2 (both walkers), write sweep.csv/.json",
                        description="Solve the T sweep (L = 0.5 m) and the L sweep (T = 0.45 s) of §5.2 for "
                                    "the biped alone and with the exoskeleton; write sweep.csv, sweep.json "
-                                   "and claims.json into --out; print the points and the paper's claims.")
+                                   "and claims.json into --out; print the points and the paper's claims. "
+                                   "Each (case, sweep) chain is one task, run on the local cores or on a "
+                                   "Dask cluster (--dask); finished chains are kept in DIR/sweep.jsonl, so "
+                                   "an interrupted sweep (Ctrl-C) resumes when the same command is rerun.")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory (created if needed)")
     _common(p)
+    p.add_argument("--restart", action="store_true",
+                   help="discard the chains kept in DIR/sweep.jsonl (needed to rerun with other arguments)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=cmd_sweep)
 
@@ -62,6 +69,9 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--model", metavar="FILE", help="model YAML (default: the paper's parameters)")
     p.add_argument("--friction", type=float, metavar="MU", help="friction coefficient (default: no cones)")
     p.add_argument("--workers", type=int, metavar="N", help="parallel processes (default: CPU count)")
+    p.add_argument("--dask", metavar="ADDR",
+                   help="run on the Dask cluster with this scheduler address (tcp://HOST:PORT) instead of "
+                        "local processes; its workers need the same exo installed")
 
 
 def _model(args: argparse.Namespace) -> ModelParams:
@@ -78,31 +88,62 @@ def _workers(args: argparse.Namespace) -> int | None:
     n: int | None = getattr(args, "workers", None)
     if n is not None and n < 1:
         raise ExoError(f"--workers must be >= 1, got {n}.")
+    if n is not None and getattr(args, "dask", None):
+        raise ExoError("--workers and --dask are exclusive: the Dask cluster decides the worker count.")
     return n
 
 
 class ProgressBar:
-    """A one-line text progress bar on stderr: ``[#####.....]  12/52  8 s``."""
+    """A one-line text progress bar on stderr: ``[#####.....]  12/52  8 s, ~20 s left``.
+
+    The estimate of the time left counts only the points computed since the bar started (points
+    read back from a resume file arrive at once and say nothing about the rate)."""
 
     def __init__(self, label: str, width: int = 30, stream: Any = None) -> None:
         self.label = label
         self.width = width
         self.stream = stream if stream is not None else sys.stderr
         self.start = time.monotonic()
+        self.first: int | None = None  # points done at the first call (resumed)
+        self.ended = False
 
     def __call__(self, done: int, total: int) -> None:
+        if self.first is None:
+            self.first = done
         frac = done / total if total else 1.0
         n = int(round(frac * self.width))
         bar = "#" * n + "." * (self.width - n)
-        self.stream.write(f"\r{self.label} [{bar}] {done:>3}/{total} {time.monotonic() - self.start:5.0f} s")
+        elapsed = time.monotonic() - self.start
+        line = f"\r{self.label} [{bar}] {done:>3}/{total} {elapsed:5.0f} s"
+        if self.first < done < total and elapsed > 0:
+            left = (total - done) * elapsed / (done - self.first)
+            line += f", ~{left:.0f} s left "
+        else:
+            line += " " * 14
+        self.stream.write(line)
         if done >= total:
             self.stream.write("\n")
+            self.ended = True
         self.stream.flush()
 
+    def interrupted(self) -> None:
+        """End the bar's line (before a message on an interrupt)."""
+        if not self.ended:
+            self.stream.write("\n")
+            self.stream.flush()
 
-def _sweep(args: argparse.Namespace, model: ModelParams, options: SolverOptions | None) -> list[SweepPoint]:
-    progress: Callable[[int, int], None] | None = None if args.no_progress else ProgressBar("sweep")
-    return run_sweep(model, options, workers=_workers(args), progress=progress)
+
+def _sweep(args: argparse.Namespace, model: ModelParams, options: SolverOptions | None,
+           store_dir: str | None = None, restart: bool = False) -> list[SweepPoint]:
+    bar = None if args.no_progress else ProgressBar("sweep")
+    progress: Callable[[int, int], None] | None = bar
+    try:
+        return run_sweep(model, options, workers=_workers(args), progress=progress,
+                         dask=getattr(args, "dask", None) or None, store_dir=store_dir, restart=restart)
+    except KeyboardInterrupt:
+        if bar is not None:
+            bar.interrupted()
+        raise
 
 
 def _num(v: float, fmt: str = "8.2f") -> str:
@@ -149,12 +190,16 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     try:
         model, options = _model(args), _options(args)
         t0 = time.monotonic()
-        points = _sweep(args, model, options)
+        points = _sweep(args, model, options, store_dir=args.out, restart=args.restart)
         wall = time.monotonic() - t0
         csv_path, json_path = write_sweep(points, args.out)
         claims = _claims(model, options, points)
         claims_path = json_path.with_name("claims.json")
         claims_path.write_text(json.dumps(claims_to_json(claims), indent=1) + "\n", encoding="utf-8")
+    except KeyboardInterrupt:
+        print(f"exo: interrupted; finished chains are kept in {Path(args.out) / STORE_NAME}: rerun the same "
+              "command to resume", file=sys.stderr)
+        return 130
     except (ExoError, OSError) as exc:
         return _fail(exc)
     print(format_table(points))

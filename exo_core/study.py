@@ -4,11 +4,16 @@
 0.40 to 0.52 m at T = 0.45 s). :func:`run_sweep` solves every point for both walkers by
 continuation: each (case, sweep) chain starts at the point nearest the reference point
 (L, T) = (0.5, 0.45) (where the solver's seeds reach the human-like branch, §5.1) and walks
-outwards in both directions, every point warm-started from its neighbour. Chains are independent,
-so they run in parallel processes and the numbers do not depend on the worker count.
+outwards in both directions, every point warm-started from its neighbour. Chains are independent
+tasks of :mod:`exo_core.backend` (local processes by default, or a Dask cluster), so the numbers
+do not depend on the backend or the worker count; with an output directory, finished chains are
+kept on disk and an interrupted sweep resumes where it stopped.
 
-A point the solver cannot follow (the biped-alone branch folds near T = 0.5045 s at L = 0.5 m) is
-kept in the results with its status and message; nothing is dropped.
+A point the solver cannot follow is kept in the results with its status and message; nothing is
+dropped. (With multiple shooting every point of the paper's sweeps has a human-like single
+support: the biped-alone branch at L = 0.5 m continues to T = 0.52 s and beyond; an earlier
+"fold near T = 0.5045 s" was a single-shooting stall. What fails, with the exoskeleton at
+L = 0.40-0.42 m, is the double support.)
 
 :func:`evaluate_claims` states each claim of the paper next to the reproduced numbers. Nothing is
 tuned to make a claim pass.
@@ -19,14 +24,13 @@ from __future__ import annotations
 import csv
 import json
 import math
-import multiprocessing as mp
-import os
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
 
+from .backend import Backend, Task, TaskStore, check_choice, make_backend, run_tasks
+from .config import check, to_mapping
 from .errors import ExoError
 from .gait import (
     REFERENCE_POINT,
@@ -107,14 +111,6 @@ def paper_sweeps() -> dict[str, list[tuple[float, float]]]:
 
 
 # -- running ------------------------------------------------------------------------------------
-_QUEUE: Any = None  # progress queue of a worker process (set by _init_worker)
-
-
-def _init_worker(queue: Any) -> None:
-    global _QUEUE
-    _QUEUE = queue
-
-
 def _chain_order(points: Sequence[tuple[float, float]]) -> tuple[int, list[int], list[int]]:
     """(start, upward indices, downward indices): start nearest the reference point."""
     L0, T0 = REFERENCE_POINT
@@ -139,97 +135,101 @@ def _solve_point(solver: GaitSolver, case: str, sweep: str, L: float, T: float,
 
 
 def _run_chain(model: ModelParams, options: SolverOptions | None, case: str, sweep: str,
-               points: Sequence[tuple[float, float]], report: Callable[[], None] | None = None
-               ) -> list[SweepPoint]:
+               points: Sequence[tuple[float, float]]) -> list[SweepPoint]:
     """Solve one chain by continuation outwards from the point nearest the reference."""
-    def tick() -> None:
-        if report is not None:
-            report()
-        elif _QUEUE is not None:
-            _QUEUE.put(1)
-
     c = Case(case)
     start, upward, downward = _chain_order(points)
     out: dict[int, SweepPoint] = {}
     row, ref_bvp = _solve_point(GaitSolver(model, c, options), case, sweep, *points[start], None)
     out[start] = row
-    tick()
     for direction in (upward, downward):
         solver = GaitSolver(model, c, options)  # fresh per direction: depends only on the reference
         warm = ref_bvp
         for i in direction:
             out[i], warm = _solve_point(solver, case, sweep, *points[i], warm)
-            tick()
     return [out[i] for i in range(len(points))]
+
+
+def chain_task(model: ModelParams, options: SolverOptions | None, case: str, sweep: str,
+               points: Sequence[tuple[float, float]]) -> list[dict[str, Any]]:
+    """One (case, sweep) chain as a task of :mod:`exo_core.backend`: its rows as plain data."""
+    return [asdict(p) for p in _run_chain(model, options, case, sweep, points)]
+
+
+#: Name of the resume file of a sweep in its output directory.
+STORE_NAME = "sweep.jsonl"
 
 
 def run_sweep(model: ModelParams, options: SolverOptions | None = None, workers: int | None = None,
               progress: Callable[[int, int], None] | None = None, sweeps: Sweeps | None = None,
-              cases: Iterable[str] = ("alone", "exo")) -> list[SweepPoint]:
+              cases: Iterable[str] = ("alone", "exo"), dask: Any = None, backend: Backend | None = None,
+              store_dir: str | Path | None = None, restart: bool = False) -> list[SweepPoint]:
     """Solve every point of ``sweeps`` (default :func:`paper_sweeps`) for every case.
 
-    Each (case, sweep) chain runs in its own process (``workers`` at a time, default
-    ``os.cpu_count()``; ``workers=1`` runs in this process). ``progress(done, total)`` is called
-    in this process after every point. Rows come back ordered by case, sweep and point, and are
-    identical whatever the worker count.
+    Each (case, sweep) chain is one task of :mod:`exo_core.backend`: on ``backend`` if given, else
+    on a Dask cluster if ``dask`` (a scheduler address or a Client) is given, else on ``workers``
+    local processes (default ``os.cpu_count()``; ``workers=1`` runs in this process).
+    ``progress(done, total)`` (points) is called in this process as chains finish. With
+    ``store_dir``, each finished chain is appended to ``store_dir/sweep.jsonl`` and a rerun with
+    the same arguments solves only the missing chains (other arguments: an error unless
+    ``restart``). Rows come back ordered by case, sweep and point, and are identical whatever the
+    backend and the worker count.
     """
     if options is not None and not isinstance(options, SolverOptions):
         raise ExoError("options must be a SolverOptions.")
+    if options is not None:
+        check(options)
     sw = dict(paper_sweeps() if sweeps is None else sweeps)
     case_list = list(cases)
     for c in case_list:
         if c not in ("alone", "exo"):
             raise ExoError(f"case must be 'alone' or 'exo', got {c!r}.")
-    nworkers = (os.cpu_count() or 1) if workers is None else workers
-    if nworkers < 1:
-        raise ExoError(f"workers must be >= 1, got {nworkers}.")
+    check_choice(workers, dask)
     for pts in sw.values():  # bad input fails here, not inside a worker
         for L, T in pts:
             GaitSpec(step_length=L, step_duration=T).validate_for(model)
-    chains = [(c, name, list(pts)) for c in case_list for name, pts in sw.items() if pts]
+    chains = [(c, name, [(float(L), float(T)) for L, T in pts]) for c in case_list for name, pts in sw.items()
+              if pts]
     total = sum(len(p) for _, _, p in chains)
-    done = 0
-
-    def bump() -> None:
-        nonlocal done
-        done += 1
-        if progress is not None:
+    results: dict[str, list[dict[str, Any]]] = {}
+    store = None
+    if store_dir is not None:
+        fp = {"kind": "exo sweep", "format": 1, "sweeps": [[c, n, p] for c, n, p in chains],
+              "model": to_mapping(model), "options": to_mapping(options or SolverOptions())}
+        store = TaskStore(Path(store_dir) / STORE_NAME, fp, restart)
+    try:
+        if store is not None:
+            results.update({k: v for k, v in store.done.items() if k in {f"{c}/{n}" for c, n, _ in chains}})
+        done = sum(len(v) for v in results.values())
+        if progress is not None and done:
             progress(done, total)
-
-    results: dict[tuple[str, str], list[SweepPoint]] = {}
-    if nworkers == 1 or len(chains) <= 1:
-        for c, name, pts in chains:
-            results[(c, name)] = _run_chain(model, options, c, name, pts, bump)
-    else:
-        ctx = mp.get_context()
-        queue = ctx.Queue()
         # slow (alone) chains first so they do not end up last on a busy pool
         order = sorted(chains, key=lambda ch: (ch[0] != "alone", -len(ch[2])))
-        with ProcessPoolExecutor(max_workers=min(nworkers, len(chains)), mp_context=ctx,
-                                 initializer=_init_worker, initargs=(queue,)) as pool:
-            futs: dict[Future[list[SweepPoint]], tuple[str, str]] = {
-                pool.submit(_run_chain, model, options, c, name, pts): (c, name) for c, name, pts in order}
-            pending = set(futs)
-            while pending:
-                finished, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
-                _drain(queue, bump)
-                for f in finished:
-                    results[futs[f]] = f.result()
-            _drain(queue, bump)
-        while done < total:  # a lost queue message must not leave the bar short
-            bump()
-    return [p for c, name, _ in chains for p in results[(c, name)]]
+        tasks = [Task(f"{c}/{name}", chain_task, (model, options, c, name, pts), len(pts))
+                 for c, name, pts in order if f"{c}/{name}" not in results]
 
+        def on_result(task: Task, rows: Any) -> list[Task]:
+            nonlocal done
+            rows = json.loads(json.dumps(rows))  # the same plain data as read back from the file
+            if store is not None:
+                store.add(task.key, rows)
+            results[task.key] = rows
+            done += task.points
+            if progress is not None:
+                progress(done, total)
+            return []
 
-def _drain(queue: Any, bump: Callable[[], None]) -> None:
-    import queue as _q
-
-    while True:
-        try:
-            queue.get_nowait()
-        except _q.Empty:
-            return
-        bump()
+        if tasks:
+            be = backend if backend is not None else make_backend(workers, dask, max_tasks=len(tasks))
+            try:
+                run_tasks(be, tasks, on_result)
+            finally:
+                if backend is None:
+                    be.close()
+    finally:
+        if store is not None:
+            store.close()
+    return [SweepPoint(**r) for c, name, _ in chains for r in results[f"{c}/{name}"]]
 
 
 def headline_comparisons(model: ModelParams, options: SolverOptions | None = None

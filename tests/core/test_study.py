@@ -91,11 +91,11 @@ def test_run_sweep_is_deterministic_and_reports_progress() -> None:
     calls: list[tuple[int, int]] = []
     serial = run_sweep(model, workers=1, sweeps=sweeps, cases=("exo",),
                        progress=lambda d, t: calls.append((d, t)))
-    assert calls == [(i, 6) for i in range(1, 7)]
+    assert calls == [(3, 6), (6, 6)]  # progress in points, as each chain (one task) finishes
     calls2: list[tuple[int, int]] = []
     parallel = run_sweep(model, workers=2, sweeps=sweeps, cases=("exo",),
                          progress=lambda d, t: calls2.append((d, t)))
-    assert calls2[-1] == (6, 6) and len(calls2) == 6
+    assert calls2 == [(3, 6), (6, 6)]
     assert [(p.sweep, p.step_length, p.step_duration) for p in serial] == [
         ("T", 0.5, 0.44), ("T", 0.5, 0.45), ("T", 0.5, 0.46),
         ("L", 0.49, 0.45), ("L", 0.5, 0.45), ("L", 0.51, 0.45)]
