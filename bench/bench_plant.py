@@ -30,6 +30,7 @@ from pathlib import Path
 
 from exo_core import brake as bk
 from exo_core import fastds, fastflow, fastplant
+from exo_core import plant as plant_module
 from exo_core.bag import BagWriter, serialize
 from exo_core.closed_loop import LoopConfig, simulate
 from exo_core.gait import GaitResult, GaitSolver, GaitSpec
@@ -61,8 +62,10 @@ def loop_walk(solver: GaitSolver, plan: GaitResult, steps: int, compiled: bool =
 
 @contextmanager
 def stopwatch(spent: dict[str, float], calls: dict[str, int]) -> Iterator[None]:
-    """Time the reset maps and the brake state machine (wrapped while inside)."""
-    saved = {"impact": Plant.impact, "_push_off": Plant._push_off, "step": bk.step}
+    """Time the reset maps (and in them the re-planning and the double-support minimisation) and the
+    brake state machine (wrapped while inside)."""
+    saved = {"impact": Plant.impact, "_push_off": Plant._push_off, "step": bk.step,
+             "replan": GaitSolver.replan_from, "ds": plant_module.solve_double_support}
 
     def wrap(name: str, fn: Callable) -> Callable:  # type: ignore[type-arg]
         def timed_call(*args, **kwargs):  # type: ignore[no-untyped-def]
@@ -77,12 +80,16 @@ def stopwatch(spent: dict[str, float], calls: dict[str, int]) -> Iterator[None]:
     Plant.impact = wrap("reset", saved["impact"])  # type: ignore[method-assign]
     Plant._push_off = wrap("reset", saved["_push_off"])  # type: ignore[method-assign]
     bk.step = wrap("brake", saved["step"])
+    GaitSolver.replan_from = wrap("replan", saved["replan"])  # type: ignore[method-assign]
+    plant_module.solve_double_support = wrap("ds", saved["ds"])
     try:
         yield
     finally:
         Plant.impact = saved["impact"]  # type: ignore[method-assign]
         Plant._push_off = saved["_push_off"]  # type: ignore[method-assign]
         bk.step = saved["step"]
+        GaitSolver.replan_from = saved["replan"]  # type: ignore[method-assign]
+        plant_module.solve_double_support = saved["ds"]
 
 
 def bench_recorder(n: int) -> tuple[float, float]:
@@ -151,7 +158,10 @@ def main() -> None:
             rest = total - reset - brake
             ticks = calls.get("brake", 0)
             notes.append(f"{case.value:6s} {label:34s}: of {total:.3f} s, reset maps {reset:.3f} s "
-                         f"({1e3 * reset / args.steps:.1f} ms per step, {calls.get('reset', 0)} calls)"
+                         f"({1e3 * reset / args.steps:.1f} ms per step, {calls.get('reset', 0)} calls; in "
+                         f"them re-planning {1e3 * spent.get('replan', 0.0) / args.steps:.1f} ms per step "
+                         f"({calls.get('replan', 0)} calls), double support "
+                         f"{1e3 * spent.get('ds', 0.0) / args.steps:.1f} ms ({calls.get('ds', 0)}))"
                          + (f", brake.step {brake:.3f} s ({1e6 * brake / ticks:.1f} us per tick)"
                             if ticks else "")
                          + f", flow + loop {rest:.3f} s ({1e6 * rest / (1000 * sim):.1f} us per ms): "

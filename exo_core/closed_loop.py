@@ -67,6 +67,7 @@ def simulate(solver: GaitSolver, plan: GaitResult, plant_config: PlantConfig | N
     dt = 1.0 / cfg.contact_rate
     plant_events: list[PlantEvent] = []
     brake_events: list[bk.Event] = []
+    sent: dict[bk.Leg, bool] = {}  # the commands last given to the plant (a repeated one changes nothing)
 
     def feed() -> None:
         nonlocal state
@@ -75,7 +76,10 @@ def simulate(solver: GaitSolver, plan: GaitResult, plant_config: PlantConfig | N
         state, cmd, events = bk.step(state, bk.Inputs(plant.time, samples), bcfg)
         brake_events.extend(events)
         for leg in bk.Leg:
-            plant.command_brake(leg, cmd.brake(leg) is bk.Brake.LOCKED)
+            locked = cmd.brake(leg) is bk.Brake.LOCKED
+            if sent.get(leg) is not locked:
+                plant.command_brake(leg, locked)
+                sent[leg] = locked
 
     feed()
     def done() -> bool:  # N steps, the last one's double support complete

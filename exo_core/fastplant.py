@@ -347,6 +347,14 @@ def accel(t: float, q: Array, w: Array, C: Array, mu: Array, con: Array,
 
 
 @njit(cache=True)
+def stance_load(t: float, q: Array, w: Array, C: Array, mu: Array, con: Array, prm: Array) -> float:
+    """The vertical ground reaction on the stance foot, N (``accel``'s r[1], one float to return)."""
+    ws = np.empty((ACCEL_ROWS + 2, 7))
+    _accel(t, q, w, C, mu, con, prm, ws[0, :5], ws[0, 5:7], ws[1, :2], ws[2:])
+    return ws[1, 1]
+
+
+@njit(cache=True)
 def rk4_step(q: Array, w: Array, t: float, h: float, C: Array, mu: Array, con: Array,
              prm: Array) -> tuple[Array, Array, float]:
     """One RK4 step: the compiled ``Plant._rk4`` -> (q, qdot, ankle work)."""
@@ -373,6 +381,7 @@ def warmup() -> None:
     prm = params(9.81, 1.0, 0.04, 0.07, 0.07, 0.45, 0.5, 0.5, 0.5, 0.003, 0.2, 30.0, 0.5, 0.7, 0.25)
     C = np.zeros((1, 5))
     accel(0.0, z5, z5, C, mu, con, prm)
+    stance_load(0.0, z5, z5, C, mu, con, prm)
     rk4_step(z5, z5, 0.0, 1e-3, C, mu, con, prm)
     witness(z5, prm)
     run(np.zeros(13), C, 1e-3, 5e-4, False, True, 0.0, mu, con, prm, np.zeros(4))

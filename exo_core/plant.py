@@ -835,11 +835,12 @@ class Plant:
             half = 0.5 * self.biped.total_mass * self.biped.gravity
             return {s.stance: half, other(s.stance): half}
         if self.compiled:
-            _, _, r, _ = fp.accel(s.t_step, s.q, s.w, self._constraints_cached(), self._mu, self._con,
+            load = fp.stance_load(s.t_step, s.q, s.w, self._constraints_cached(), self._mu, self._con,
                                   self._prm)
         else:
-            _, _, r, _ = self.flow_accel(s.t_step, s.q, s.w, self._constraints())
-        return {s.stance: float(r[1]), other(s.stance): self._swing_ground(r)[1]}
+            load = float(self.flow_accel(s.t_step, s.q, s.w, self._constraints())[2][1])
+        swing = 0.5 * self.biped.total_mass * self.biped.gravity if s.touchdown_pending else 0.0
+        return {s.stance: load, other(s.stance): swing}
 
     def _swing_ground(self, r: Array) -> tuple[float, float]:
         """Ground force on the swing foot: none in the air; while standing, or at a pending
