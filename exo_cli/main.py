@@ -13,6 +13,7 @@ from dataclasses import replace
 from typing import Any, NoReturn
 
 from exo_cli.bag_commands import add_bag_parsers
+from exo_cli.design_commands import add_design_parsers
 from exo_cli.launch_command import add_launch_parser
 from exo_cli.map_command import add_map_parser
 from exo_cli.report_command import add_report_parser
@@ -210,6 +211,7 @@ def build_parser() -> Parser:
     s.add_argument("--json", action="store_true", help="print one JSON object (entries 'alone', 'exo')")
     s.set_defaults(func=cmd_solve)
     add_study_parsers(sub)
+    add_design_parsers(sub)
     add_map_parser(sub)
     add_report_parser(sub)
     add_run_parser(sub)
