@@ -156,7 +156,8 @@ def main() -> None:
                 total = time.perf_counter() - t0
             reset, brake = spent.get("reset", 0.0), spent.get("brake", 0.0)
             rest = total - reset - brake
-            ticks = calls.get("brake", 0)
+            ticks = calls.get("brake", 0)  # the loop's 1 ms ticks, the standing ones included
+            per_tick = rest / (ticks or round(1000 * sim))
             notes.append(f"{case.value:6s} {label:34s}: of {total:.3f} s, reset maps {reset:.3f} s "
                          f"({1e3 * reset / args.steps:.1f} ms per step, {calls.get('reset', 0)} calls; in "
                          f"them re-planning {1e3 * spent.get('replan', 0.0) / args.steps:.1f} ms per step "
@@ -164,7 +165,7 @@ def main() -> None:
                          f"{1e3 * spent.get('ds', 0.0) / args.steps:.1f} ms ({calls.get('ds', 0)}))"
                          + (f", brake.step {brake:.3f} s ({1e6 * brake / ticks:.1f} us per tick)"
                             if ticks else "")
-                         + f", flow + loop {rest:.3f} s ({1e6 * rest / (1000 * sim):.1f} us per ms): "
+                         + f", flow + loop {rest:.3f} s ({1e6 * per_tick:.1f} us per 1 ms tick): "
                          f"RTF {sim / (total - reset):.1f} without the reset maps"
                          + (f", {sim / rest:.1f} without them and brake.step" if ticks else ""))
     print("target: >= 50 headless")
