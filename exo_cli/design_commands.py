@@ -17,6 +17,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from exo_core.config import check
 from exo_core.design import (
     DEFAULT_CLEARANCE_TOLERANCE,
     PAPER_GAIT,
@@ -28,13 +29,16 @@ from exo_core.design import (
     breakeven_exo_mass,
     breakeven_json,
     breakeven_payload,
+    check_payload_scan,
+    check_scale_scan,
+    compare_from_reference,
     exo_mass,
     optimal_gait,
     optimal_gait_json,
     plot_breakeven,
 )
 from exo_core.errors import ExoError
-from exo_core.gait import GaitSpec, SolverOptions, compare
+from exo_core.gait import GaitSpec, SolverOptions
 from exo_core.model import Case
 from exo_core.params import ModelParams, load_model
 
@@ -195,7 +199,12 @@ def cmd_breakeven(args: argparse.Namespace) -> int:
         spec = GaitSpec(step_length=args.step_length, step_duration=args.step_duration)
         spec.validate_for(model)
         options = _options(args)
-        warm = compare(model, spec, options)  # the start point, shared by both searches
+        check(options)
+        if args.which in ("both", "payload"):
+            check_payload_scan(tuple(args.payload_range), args.payload_step)
+        if args.which in ("both", "exo-mass"):
+            check_scale_scan(model, tuple(args.scale_range), args.scale_step)
+        warm = compare_from_reference(model, spec, options)  # the start point, shared by both searches
         results: list[BreakevenResult] = []
         if args.which in ("both", "payload"):
             results.append(breakeven_payload(model, spec, options, tuple(args.payload_range),

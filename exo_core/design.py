@@ -170,6 +170,42 @@ def solve_warm(solver: GaitSolver, spec: GaitSpec, warm: BVPResult | None) -> Ga
     return solver.solve(spec, warm=bvp)
 
 
+def solve_from_reference(solver: GaitSolver, spec: GaitSpec, max_step: float = 0.025) -> GaitResult:
+    """The gait at ``spec`` followed from the reference point (0.5 m, 0.45 s), where the solver's
+    seeds reach the human-like branch, in (L, T) steps of at most ``max_step`` (m, s) by
+    :func:`warm_bvp`; if that fails, the solver's own cold :meth:`GaitSolver.solve`.
+
+    The same branch a cold :meth:`GaitSolver.solve` would report, without its cold seeds at ``spec``
+    (for the biped alone at (0.5 m, 0.5 s): ~3 s instead of ~7 s).
+    """
+    L0, T0 = REFERENCE_POINT
+    ref_spec = replace(spec, step_length=L0, step_duration=T0)
+    if ref_spec == spec:
+        return solver.solve(spec)
+    ref = solver.solve(ref_spec)
+    if not ref.bvp.success:
+        return solver.solve(spec)
+    n = max(1, math.ceil(max(abs(spec.step_length - L0), abs(spec.step_duration - T0)) / max_step))
+    prev = ref.bvp
+    for k in range(1, n):
+        sub = replace(spec, step_length=L0 + k / n * (spec.step_length - L0),
+                      step_duration=T0 + k / n * (spec.step_duration - T0))
+        b = warm_bvp(solver, sub, prev)
+        if not b.success:
+            return solver.solve(spec)
+        prev = b
+    res = solve_warm(solver, spec, prev)
+    return res if res.bvp.success else solver.solve(spec)
+
+
+def compare_from_reference(model: ModelParams, spec: GaitSpec, options: SolverOptions | None = None
+                           ) -> Comparison:
+    """Both walkers at ``spec`` by :func:`solve_from_reference` (``options``: :func:`default_options`)."""
+    opts = default_options(options)
+    return Comparison(solve_from_reference(GaitSolver(model, Case.ALONE, opts), spec),
+                      solve_from_reference(GaitSolver(model, Case.EXO, opts), spec))
+
+
 # -- break-even -----------------------------------------------------------------------------------
 class BreakevenQuantity(Enum):
     """What is varied."""
@@ -276,8 +312,8 @@ class _EconomyScan:
         wa, we = self.nearest_warm(p) if warm is None else warm
         model = self.make_model(p)
         ra = self.fixed_alone if self.fixed_alone is not None else \
-            solve_warm(GaitSolver(model, Case.ALONE, self.options), self.spec, wa)
-        re = solve_warm(GaitSolver(model, Case.EXO, self.options), self.spec, we)
+            self._solve(GaitSolver(model, Case.ALONE, self.options), wa)
+        re = self._solve(GaitSolver(model, Case.EXO, self.options), we)
         sa, ma = point_status(ra)
         se, me = point_status(re)
         status: PointStatus
@@ -292,6 +328,11 @@ class _EconomyScan:
                           msg)
         self.cache[p] = (pt, ra.bvp if ra.bvp.success else None, re.bvp if re.bvp.success else None)
         return pt
+
+    def _solve(self, solver: GaitSolver, warm: BVPResult | None) -> GaitResult:
+        if warm is None:
+            return solve_from_reference(solver, self.spec)
+        return solve_warm(solver, self.spec, warm)
 
     def economy(self, p: float) -> float:
         """The economy at ``p`` for the root finder; raises _Infeasible where there is no gait."""
@@ -315,6 +356,23 @@ class _EconomyScan:
                 return SearchEnd.INFEASIBLE, pt.message, p
             h = 0.5 * abs(q - p)
         return SearchEnd.RANGE_END, "", p
+
+
+def check_payload_scan(mass_range: tuple[float, float], step: float, min_step: float | None = None,
+                       xtol: float = 1e-6) -> float:
+    """Validate :func:`breakeven_payload`'s scan arguments (one-sentence ParameterError); returns min_step."""
+    pspec = spec_of(Payload, "mass")
+    assert pspec.lo is not None and pspec.hi is not None
+    lo, hi = (float(v) for v in mass_range)
+    return _check_scan("payload mass", "kg", lo, hi, pspec.lo, pspec.hi, step, min_step, xtol)
+
+
+def check_scale_scan(model: ModelParams, scale_range: tuple[float, float], step: float,
+                     min_step: float | None = None, xtol: float = 1e-7) -> float:
+    """Validate :func:`breakeven_exo_mass`'s scan arguments (one-sentence ParameterError); returns
+    min_step."""
+    lo, hi = (float(v) for v in scale_range)
+    return _check_scan("exo scale", "", lo, hi, 0.0, max_exo_scale(model), step, min_step, xtol)
 
 
 def _check_scan(name: str, unit: str, lo: float, hi: float, lo_max: float, hi_max: float, step: float,
@@ -345,6 +403,10 @@ def _breakeven(quantity: BreakevenQuantity, unit: str, make_model: Callable[[flo
     w = (None, None) if warm is None else (warm.alone.bvp if warm.alone.bvp.success else None,
                                            warm.exo.bvp if warm.exo.bvp.success else None)
     p0 = scan.evaluate(x0, w)
+    if not p0.feasible and w != (None, None) and p0.status in (PointStatus.NOT_CONVERGED,
+                                                               PointStatus.NOT_HUMAN_LIKE):
+        scan.cache.pop(x0)  # the warm start was too far from the start value: solve it cold
+        p0 = scan.evaluate(x0, (None, None))
     base = dict(quantity=quantity, unit=unit, spec=spec, search_range=(lo, hi), start=x0,
                 exo_mass_per_scale=exo_mass_per_scale)
 
@@ -434,10 +496,8 @@ def breakeven_payload(model: ModelParams | None = None, spec: GaitSpec | None = 
     spec = GaitSpec(*PAPER_GAIT) if spec is None else spec
     spec.validate_for(model)
     opts = default_options(options)
-    pspec = spec_of(Payload, "mass")
-    assert pspec.lo is not None and pspec.hi is not None
+    ms = check_payload_scan(mass_range, step, min_step, xtol)
     lo, hi = (float(v) for v in mass_range)
-    ms = _check_scan("payload mass", "kg", lo, hi, pspec.lo, pspec.hi, step, min_step, xtol)
     return _breakeven(BreakevenQuantity.PAYLOAD_MASS, " kg", lambda m: model.with_payload(mass=m),
                       model.payload.mass, lo, hi, step, ms, xtol, spec, opts, warm, None, NAN)
 
@@ -459,10 +519,11 @@ def breakeven_exo_mass(model: ModelParams | None = None, spec: GaitSpec | None =
     spec = GaitSpec(*PAPER_GAIT) if spec is None else spec
     spec.validate_for(model)
     opts = default_options(options)
+    ms = check_scale_scan(model, scale_range, step, min_step, xtol)
     lo, hi = (float(v) for v in scale_range)
-    ms = _check_scan("exo scale", "", lo, hi, 0.0, max_exo_scale(model), step, min_step, xtol)
+    solver = GaitSolver(model, Case.ALONE, opts)
     wa = None if warm is None or not warm.alone.bvp.success else warm.alone.bvp
-    alone = solve_warm(GaitSolver(model, Case.ALONE, opts), spec, wa)
+    alone = solve_from_reference(solver, spec) if wa is None else solve_warm(solver, spec, wa)
     return _breakeven(BreakevenQuantity.EXO_SCALE, "", lambda s: model.with_exo_scale(s), 1.0, lo, hi, step,
                       ms, xtol, spec, opts, warm, alone, exo_mass(model))
 
