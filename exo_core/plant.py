@@ -58,7 +58,7 @@ from .double_support import (
     joint_energy,
     solve_double_support,
 )
-from .errors import ExoError
+from .errors import ExoError, ParameterError
 from .gait import BVPResult, GaitResult, GaitSolver
 from .model import D_MATRIX, Array, Biped, Case, swap_legs, up
 from .single_support import PSI_COEFFS, StanceDynamics
@@ -248,6 +248,9 @@ class Plant:
                  compiled: bool = True) -> None:
         self.config = config or PlantConfig()
         check(self.config)
+        if solver.model.pointed_feet:
+            raise ParameterError("the plant simulates flat feet only (feet: flat); the pointed-feet model is "
+                                 "for the gait solver and the studies.")
         self.solver = solver
         self.biped = solver.biped
         self.dyn = StanceDynamics.of(self.biped, knee_locked=False)

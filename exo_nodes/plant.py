@@ -134,6 +134,7 @@ class PlantNode(Node):
                 None not in self.sim.commands.values()
                 and all(p.get_subscription_count() for p in self.wrenches.values()))):
             self.started = True
+            self.publish_state(markers=True)  # the state at the start again, for those who joined since
             self.pacer.restart(now, self.sim.plant.time)
             if self.request.exo and self.run.max_lead > 0.0 and self.probe.wait_for_service(timeout_sec=5.0):
                 self.tether = Tether(self.run.max_lead, self.run.tether_timeout)

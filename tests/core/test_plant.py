@@ -203,3 +203,15 @@ def test_bad_input() -> None:
         plant.advance(math.nan)
     with pytest.raises(ExoError, match="pending touchdown"):
         plant.impact()
+
+
+def test_the_plant_refuses_pointed_feet() -> None:
+    from dataclasses import replace as _replace
+
+    from exo_core.errors import ParameterError
+    from exo_core.params import FeetModel
+    pointed = GaitSolver(_replace(ModelParams(), feet=FeetModel.POINTED), Case.EXO)
+    flat = GaitSolver(ModelParams(), Case.EXO)
+    plan = flat.solve(GaitSpec(0.5, 0.45))
+    with pytest.raises(ParameterError, match="flat feet only"):
+        Plant(pointed, plan)
