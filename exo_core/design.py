@@ -27,9 +27,9 @@ Feasible (both): the whole gait is solved (BVP converged on the human-like branc
 found) and admissible per the solver's §3.3 checks. Choice: the swing-foot clearance check is run
 with a tolerance of :data:`DEFAULT_CLEARANCE_TOLERANCE` = 3 mm (the simulated plant's
 ``scuff_depth``: a shallower dip is scuffing, not a touchdown). With the strict check (tolerance 0)
-no gait of the model is admissible: the swing ankle dips 0.4-2.5 mm below its ground height just
-before touchdown everywhere (README, "Findings"). Pass ``SolverOptions(clearance_tolerance=0)``
-for the strict reading.
+no gait of the model is admissible: the swing ankle dips below its ground height just before
+touchdown everywhere (0.5-1.7 mm on the default search box; README, "Findings"). Pass
+``SolverOptions(clearance_tolerance=0)`` for the strict reading.
 
 Cost of transport: ``cot = W / L`` in J/m (W per step, eq. 42, one step advances L), and
 ``cot / M`` in J/(kg m) with M the total carried mass (human + exoskeleton + payload for the
