@@ -4,22 +4,27 @@
    config, 100 steps/min, both feet at 200 Hz, load ramps, swing preload with noise). Target: <= 20 us
    median.
 2. **DDS latency**: the brake node (``python -m exo_nodes.brake_logic``, autostart, its own process) and,
-   as the floor rclpy allows, a bare rclpy relay node (another process, namespace ``/relay``: it subscribes
+   as the floor rclpy allows, a bare relay node (another process, namespace ``/relay``: it subscribes
    the same contact topic names with ``CONTACT_QOS`` and publishes a ``std_msgs/Bool`` on
    ``LATCHED_QOS`` whenever a foot's load level flips, i.e. on every message that changes a brake command
-   here). This process publishes ``WrenchStamped`` loads at ``--rate`` Hz in a fast alternating walking
-   pattern (per stride: left off, right loaded, left on, right off, left loaded, right on; 4 of 6
-   messages change a command with ``debounce`` 0, ``min_swing_time`` 0) and measures, for each message
-   that changes a command, publish (``time.monotonic_ns`` just before ``publish``) -> reception of the
-   brake command in this process. Brake node and relay are measured in the same run, interleaved:
-   alternating blocks of ``--block`` events, same rate. ``stale_timeout`` 2 s so the brake node's feet
-   do not go stale while the relay's block runs (the phase topic is watched: any fail-safe entry after
-   the warm-up is reported). Target: p99(brake) <= 1.25 x p99(relay).
+   here). Like with like: the relay is a plain ``rclpy.node.Node`` run by the same ``run_node`` with the
+   same executor as the brake node (``exo_nodes.brake_logic.EXECUTOR``: spin thread, signal handling), and
+   this process, the one measuring client of both, spins the same executor kind. This process publishes
+   ``WrenchStamped`` loads at ``--rate`` Hz in a fast alternating walking pattern (per stride: left off,
+   right loaded, left on, right off, left loaded, right on; 4 of 6 messages change a command with
+   ``debounce`` 0, ``min_swing_time`` 0) and measures, for each message that changes a command, publish
+   (``time.monotonic_ns`` just before ``publish``) -> reception of the brake command in this process.
+   Brake node and relay are measured in the same run, interleaved: alternating blocks of ``--block``
+   events, same rate (small blocks, so that both see the same load on a shared machine).
+   ``stale_timeout`` 2 s so the brake node's feet do not go stale while the relay's block runs (the phase
+   topic is watched: any fail-safe entry after the warm-up is reported). ``--repeat N``: N such runs, each
+   with fresh processes and the load average printed before and after. Target:
+   p99(brake) <= 1.25 x p99(relay).
 
-Run: ``PYTHONPATH=. .venv/bin/python bench/bench_brake.py [--events N] [--rate HZ] [--block N]`` from the
-repository root (after ``make venv``). The latency is a round trip through two processes (publisher ->
-node -> this process), so it is about twice the one-way floor. The machine's load matters (2 cores
-here): compare within one run only.
+Run: ``PYTHONPATH=. .venv/bin/python bench/bench_brake.py [--events N] [--rate HZ] [--block N] [--repeat N]``
+from the repository root (after ``make venv``). The latency is a round trip through two processes
+(publisher -> node -> this process), so it is about twice the one-way floor. The machine's load matters (2
+cores here): compare within one run only.
 """
 
 from __future__ import annotations
@@ -116,36 +121,33 @@ def bench_core(seconds: float) -> None:
 # ------------------------------------------------------------------------------------------ relay node
 
 
-def relay_main() -> None:
-    """The bare rclpy relay (a child process): load level flip -> Bool, rclpy.spin in the main thread."""
-    import rclpy
+def relay_main() -> int:
+    """The bare relay (a child process): load level flip -> Bool, run like the brake node (``run_node``,
+    the brake node's executor)."""
     from geometry_msgs.msg import WrenchStamped
-    from rclpy.executors import ExternalShutdownException
+    from rclpy.node import Node
     from std_msgs.msg import Bool
 
     from exo_nodes import brake_interface as bi
+    from exo_nodes._lifecycle import run_node
+    from exo_nodes.brake_logic import EXECUTOR
 
-    rclpy.init()
-    node = rclpy.create_node("bench_relay", namespace=RELAY_NS)
-    last: dict[Leg, bool | None] = {Leg.LEFT: None, Leg.RIGHT: None}
+    class Relay(Node):
+        def __init__(self) -> None:
+            super().__init__("bench_relay", namespace=RELAY_NS)
+            self.last: dict[Leg, bool | None] = {Leg.LEFT: None, Leg.RIGHT: None}
+            for leg in Leg:
+                pub = self.create_publisher(Bool, bi.brake_topic(leg), bi.LATCHED_QOS)
+                self.create_subscription(WrenchStamped, bi.wrench_topic(leg),
+                                         lambda m, leg=leg, pub=pub: self.relay(leg, pub, m), bi.CONTACT_QOS)
 
-    def relay(leg: Leg, pub: Any, msg: WrenchStamped) -> None:
-        loaded = msg.wrench.force.z >= RELAY_THRESHOLD
-        if loaded is not last[leg]:
-            last[leg] = loaded
-            pub.publish(Bool(data=loaded))  # loaded foot: knee locked (true)
+        def relay(self, leg: Leg, pub: Any, msg: WrenchStamped) -> None:
+            loaded = msg.wrench.force.z >= RELAY_THRESHOLD
+            if loaded is not self.last[leg]:
+                self.last[leg] = loaded
+                pub.publish(Bool(data=loaded))  # loaded foot: knee locked (true)
 
-    for leg in Leg:
-        pub = node.create_publisher(Bool, bi.brake_topic(leg), bi.LATCHED_QOS)
-        node.create_subscription(WrenchStamped, bi.wrench_topic(leg),
-                                 lambda m, leg=leg, pub=pub: relay(leg, pub, m), bi.CONTACT_QOS)
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        node.destroy_node()
-        rclpy.try_shutdown()
+    return run_node(Relay, [sys.argv[0]], executor=EXECUTOR)
 
 
 # ------------------------------------------------------------------------------------------ DDS latency
@@ -184,10 +186,11 @@ class Bench:
     def __init__(self) -> None:
         import rclpy
         from geometry_msgs.msg import WrenchStamped
-        from rclpy.executors import SingleThreadedExecutor
         from std_msgs.msg import Bool, String
 
         from exo_nodes import brake_interface as bi
+        from exo_nodes._lifecycle import make_executor, spin
+        from exo_nodes.brake_logic import EXECUTOR
 
         self.bi = bi
         rclpy.init()
@@ -207,10 +210,18 @@ class Bench:
                     lambda m, key=(target, leg): self.on_brake(key, m), bi.LATCHED_QOS))
         self.node.create_subscription(String, bi.PHASE_TOPIC, lambda m: self.phases.append(m.data),
                                       bi.LATCHED_QOS)
-        self.executor = SingleThreadedExecutor()
+        self.stop = threading.Event()
+        self.error: BaseException | None = None
+        self.executor = make_executor(EXECUTOR)  # the brake node's executor kind, spun as run_node does
         self.executor.add_node(self.node)
-        self.thread = threading.Thread(target=self.executor.spin, name="spin", daemon=True)
+        self.thread = threading.Thread(target=self.spin, args=(spin, EXECUTOR), name="spin", daemon=True)
         self.thread.start()
+
+    def spin(self, spin: Callable[..., None], kind: str) -> None:
+        try:
+            spin(self.executor, kind, self.stop)
+        except BaseException as exc:  # noqa: B036 - raised again by close()
+            self.error = exc
 
     def on_brake(self, key: tuple[str, Leg], msg: Any) -> None:
         t = time.monotonic_ns()
@@ -245,8 +256,11 @@ class Bench:
     def close(self) -> None:
         import rclpy
 
+        self.stop.set()
         self.executor.shutdown()
         self.thread.join(5)
+        if self.error is not None:
+            raise RuntimeError("the bench's spin thread failed") from self.error
         self.node.destroy_node()
         rclpy.shutdown()
 
@@ -326,8 +340,12 @@ def bench_callback(n: int = 4000) -> None:
           f"(p99 {a99:.0f})")
 
 
-def bench_dds(events: int, rate: float, block: int) -> None:
-    check_pattern()
+def load_text() -> str:
+    return " ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
+def bench_dds(events: int, rate: float, block: int) -> tuple[float, float]:
+    """One run (fresh processes): prints the figures; returns the p99 and p50 ratios brake/relay."""
     log_dir = Path(tempfile.mkdtemp(prefix="bench-brake-"))
     params = [a for k, v in NODE_PARAMS.items() for a in ("-p", f"{k}:={v}")]
     children: list[Child] = []
@@ -337,7 +355,7 @@ def bench_dds(events: int, rate: float, block: int) -> None:
                                               *params], log_dir))
         children.append(Child("relay", [sys.executable, os.path.abspath(__file__), "--relay"], log_dir))
         took = wait_for(bench.matched, MATCH_TIMEOUT, "matching of all 8 endpoints", children)
-        print(f"DDS: matched in {took:.2f} s; brake node {' '.join(a for a in params if a != '-p')}")
+        print(f"  matched in {took:.2f} s; brake node {' '.join(a for a in params if a != '-p')}")
         index = {"brake": 0, "relay": 0}  # each target walks its own pattern
         for target in ("brake", "relay"):  # warm-up: the brake node leaves its start-up fail-safe here
             index[target] = bench.run_block(target, 100, rate, index[target])
@@ -373,7 +391,7 @@ def bench_dds(events: int, rate: float, block: int) -> None:
     ratio50 = percentile(brake, 50) / percentile(relay, 50)
     print(f"  p99 ratio brake/relay {ratio:.2f} (target <= 1.25: {'met' if ratio <= 1.25 else 'NOT met'}); "
           f"p50 ratio {ratio50:.2f}")
-    bench_callback()
+    return ratio, ratio50
 
 
 # ------------------------------------------------------------------------------------------ main
@@ -409,19 +427,29 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--events", type=int, default=2000, help="command changes measured per target")
     ap.add_argument("--rate", type=float, default=200.0, help="contact messages per second")
-    ap.add_argument("--block", type=int, default=200, help="events per block (targets alternate)")
+    ap.add_argument("--block", type=int, default=50, help="events per block (targets alternate)")
+    ap.add_argument("--repeat", type=int, default=1, help="DDS runs, each with fresh processes")
     ap.add_argument("--core-seconds", type=float, default=120.0, help="walking time of the core stream")
     ap.add_argument("--domain", type=int, help="ROS_DOMAIN_ID (default: a free one of 100-200)")
     ap.add_argument("--relay", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.relay:
-        relay_main()
-        return
+        sys.exit(relay_main())
     domain = configure_ros_environment(args.domain)
-    print(f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())} ({os.cpu_count()} cores); "
-          f"ROS_DOMAIN_ID {domain}")
+    print(f"load average before: {load_text()} ({os.cpu_count()} cores); ROS_DOMAIN_ID {domain}")
     bench_core(args.core_seconds)
-    bench_dds(args.events, args.rate, args.block)
+    check_pattern()
+    ratios = []
+    for i in range(args.repeat):
+        print(f"DDS run {i + 1}/{args.repeat}: load average before {load_text()}")
+        ratios.append(bench_dds(args.events, args.rate, args.block))
+        print(f"  load average after {load_text()}")
+    if args.repeat > 1:
+        p99s = sorted(r for r, _ in ratios)
+        print(f"p99 ratios of the {args.repeat} runs: {', '.join(f'{r:.2f}' for r, _ in ratios)} (median "
+              f"{percentile(p99s, 50):.2f}; {sum(r <= 1.25 for r in p99s)} of {args.repeat} within 1.25); "
+              f"p50 ratios: {', '.join(f'{r:.2f}' for _, r in ratios)}")
+    bench_callback()
 
 
 if __name__ == "__main__":

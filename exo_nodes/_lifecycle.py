@@ -37,6 +37,23 @@ brake controller needs on top. Findings about rclpy 7.1 (Jazzy) behind the choic
 * rclpy runs no lifecycle transition on exit (``destroy_node`` leaves the state as it is); run_node triggers
   ``shutdown`` so ``on_shutdown`` runs and lifecycle managers see the node finalize.
 
+Executors (``run_node(..., executor=...)``): ``"single"`` (default) is ``SingleThreadedExecutor``;
+``"events"`` is ``rclpy.experimental.EventsExecutor`` (opt-in per node; the brake logic uses it). Findings
+about the EventsExecutor of rclpy 7.1.6 (the Jazzy wheel here):
+
+* Its ``spin()``, and ``spin_once()`` / ``spin_until_future_complete()`` *without* a timeout, run no
+  callback at all (no message, no timer; measured with a bare node, in the main thread and in a worker
+  thread): a node spun that way answers nothing. With a finite timeout every callback runs. run_node
+  therefore spins it in slices of :data:`SPIN_SLICE` (``spin_until_future_complete`` on a fresh future
+  with a timeout) until the stop event is set or the context is shut down.
+* It dispatches each ready entity directly from the middleware's callback instead of rebuilding a wait
+  set over all of the node's entities at every wake-up (lifecycle and parameter services, timers, event
+  handlers, subscriptions: ~25 for the brake node). Measured: contact -> brake command p50 ~0.1-0.3 ms
+  lower than with ``SingleThreadedExecutor`` (bench/bench_brake.py).
+* Python's SIGINT/SIGTERM handlers (installed by run_node) still run and the context stays valid, so the
+  final fail-safe message goes out as with the default executor. It rejects nodes with guard conditions
+  (``RuntimeError: Guard conditions not supported``); none of the suite's nodes create one.
+
 ``autostart`` (bool parameter, default false, read-only): configure and activate right after start, as
 ``ros2 lifecycle set NODE configure`` then ``activate`` would; otherwise the node waits, unconfigured,
 for ``/<node>/change_state``. Start-up parameters the node has not declared once it is running (after
@@ -53,16 +70,18 @@ import threading
 import traceback
 from collections.abc import Callable
 from types import FrameType
-from typing import Any
+from typing import Any, Literal
 
 import rclpy
 from lifecycle_msgs.msg import State
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.duration import Duration
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
 
 from exo_core.errors import ExoError
 from exo_nodes.parameters import undeclared_overrides
@@ -70,6 +89,9 @@ from exo_nodes.parameters import undeclared_overrides
 AUTOSTART = "autostart"
 FLUSH_TIMEOUT = 0.1  # s: longest wait for subscribers to acknowledge the last reliable messages (see above)
 JOIN_TIMEOUT = 2.0  # s: longest wait for a running callback before on_exit runs anyway
+SPIN_SLICE = 0.25  # s: one EventsExecutor spin call (see above); the stop event is checked in between
+ExecutorKind = Literal["single", "events"]
+EXECUTORS: tuple[ExecutorKind, ...] = ("single", "events")
 
 
 class ExoLifecycleNode(LifecycleNode):
@@ -147,9 +169,26 @@ class _Stop:
         self.event.set()
 
 
-def _spin(executor: SingleThreadedExecutor, stop: _Stop) -> None:
-    try:
+def make_executor(kind: ExecutorKind) -> Executor:
+    """A new executor: ``"single"``: ``SingleThreadedExecutor``, ``"events"``: ``EventsExecutor``."""
+    return EventsExecutor() if kind == "events" else SingleThreadedExecutor()
+
+
+def spin(executor: Executor, kind: ExecutorKind, stop: threading.Event) -> None:
+    """Spin ``executor`` (made by :func:`make_executor` for ``kind``) until the context shuts down, or until
+    ``stop`` is set and ``executor.shutdown()`` called (both: an EventsExecutor is spun in bounded slices
+    that only the stop event ends, a SingleThreadedExecutor until its shutdown; see the module docstring).
+    Exceptions from callbacks propagate."""
+    if kind != "events":
         executor.spin()
+        return
+    while not stop.is_set() and executor.context.ok():
+        executor.spin_until_future_complete(Future(), timeout_sec=SPIN_SLICE)
+
+
+def _spin(executor: Executor, stop: _Stop, kind: ExecutorKind) -> None:
+    try:
+        spin(executor, kind, stop.event)
     except ExternalShutdownException:
         pass
     except BaseException as exc:  # noqa: B036 - reported by the main thread after on_exit
@@ -177,12 +216,18 @@ def _finish(node: Node, stop: _Stop) -> None:
             log.error(f"{what} failed while stopping ({stop.reason}): {exc!r}")
 
 
-def run_node(node_factory: Callable[[], Node], args: list[str] | None = None) -> int:
+def run_node(node_factory: Callable[[], Node], args: list[str] | None = None,
+             executor: ExecutorKind = "single") -> int:
     """Run one node until SIGINT/SIGTERM (or an error); returns the process exit status.
 
     ``args``: the command line (``None``: ``sys.argv``), ROS arguments after ``--ros-args``.
-    Status 0 after a signal, 1 after an exception in a callback, 2 for a bad start-up parameter.
+    ``executor``: ``"single"`` (``SingleThreadedExecutor``) or ``"events"`` (``EventsExecutor``, see the
+    module docstring). Status 0 after a signal, 1 after an exception in a callback, 2 for a bad start-up
+    parameter.
     """
+    kind = executor
+    if kind not in EXECUTORS:  # a programming error: raise before anything starts
+        raise ValueError(f"executor must be one of: {', '.join(EXECUTORS)}, got {kind!r}.")
     stop = _Stop()
     # Handlers first: a signal during start-up then stops the node as soon as it runs.
     previous = {s: signal.signal(s, stop.handler) for s in (signal.SIGINT, signal.SIGTERM)}
@@ -199,13 +244,13 @@ def run_node(node_factory: Callable[[], Node], args: list[str] | None = None) ->
         if unknown:
             node.get_logger().warning(f"start-up parameters not declared by this node (typos?): "
                                       f"{', '.join(unknown)}")
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        thread = threading.Thread(target=_spin, args=(executor, stop), name="spin", daemon=True)
+        spinner = make_executor(kind)
+        spinner.add_node(node)
+        thread = threading.Thread(target=_spin, args=(spinner, stop, kind), name="spin", daemon=True)
         thread.start()
         while not stop.event.wait(0.5):
             pass
-        executor.shutdown(timeout_sec=JOIN_TIMEOUT)
+        spinner.shutdown(timeout_sec=JOIN_TIMEOUT)
         thread.join(JOIN_TIMEOUT)
         if thread.is_alive():
             node.get_logger().warning(f"a callback still runs {JOIN_TIMEOUT:g} s after {stop.reason}")

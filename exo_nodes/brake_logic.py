@@ -23,10 +23,13 @@ from exo_core import brake as core
 from exo_core.brake import BrakeConfig, Commands, FootSample, Inputs, Leg, validate_config
 from exo_core.errors import ParameterError
 from exo_nodes import brake_interface as bi
-from exo_nodes._lifecycle import ExoLifecycleNode, run_node
+from exo_nodes._lifecycle import ExecutorKind, ExoLifecycleNode, run_node
 from exo_nodes.parameters import config_from_node, declare_config
 
 SUMMARY_PERIOD = 1.0  # s: the /diagnostics summary
+# EventsExecutor: contact -> brake command p99 within the bare relay's (bench/bench_brake.py); the default
+# SingleThreadedExecutor rebuilds a wait set over all ~25 entities of the node at every message.
+EXECUTOR: ExecutorKind = "events"
 
 
 class BrakeLogic(ExoLifecycleNode):
@@ -141,7 +144,7 @@ class BrakeLogic(ExoLifecycleNode):
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_node(BrakeLogic, args)
+    return run_node(BrakeLogic, args, executor=EXECUTOR)
 
 
 if __name__ == "__main__":

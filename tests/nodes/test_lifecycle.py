@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import signal
+import sys
+from pathlib import Path
 
 import pytest
 from _harness import Processes, stop
@@ -12,14 +14,24 @@ from lifecycle_msgs.srv import ChangeState, GetState
 from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 from std_msgs.msg import String
 
-from exo_nodes._lifecycle import ExoLifecycleNode
+from exo_nodes._lifecycle import ExoLifecycleNode, run_node
+
+# The probe under each executor run_node offers (run_node(..., executor=...)): same behaviour expected.
+PROBE_EVENTS = Path(__file__).with_name("_probe_events_node.py")
+EXECUTORS = {"single": PROBE, "events": PROBE_EVENTS}
+
+
+@pytest.fixture(params=sorted(EXECUTORS))
+def probe_argv(request: pytest.FixtureRequest) -> list[str]:
+    """The command line of the probe node under one executor."""
+    return [sys.executable, str(EXECUTORS[request.param])]
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 @pytest.mark.parametrize("autostart, state", [(True, "active"), (False, "unconfigured")])
-def test_signal_publishes_final_message_and_exits_0(ros, processes: Processes, sig: signal.Signals,
-                                                    autostart: bool, state: str) -> None:
-    probe = Probe(ros, processes, "-p", f"autostart:={str(autostart).lower()}")
+def test_signal_publishes_final_message_and_exits_0(ros, processes: Processes, probe_argv: list[str],
+                                                    sig: signal.Signals, autostart: bool, state: str) -> None:
+    probe = Probe(ros, processes, "-p", f"autostart:={str(autostart).lower()}", argv=probe_argv)
     assert probe.ready().startswith(f"hello {state} ")
     report = stop(probe.proc, sig)
     assert report.clean, str(report)
@@ -28,8 +40,9 @@ def test_signal_publishes_final_message_and_exits_0(ros, processes: Processes, s
     assert f"stopping: {sig.name}" in report.stderr
 
 
-def test_transitions_through_the_change_state_service(ros, processes: Processes) -> None:
-    probe = Probe(ros, processes)
+def test_transitions_through_the_change_state_service(ros, processes: Processes,
+                                                      probe_argv: list[str]) -> None:
+    probe = Probe(ros, processes, argv=probe_argv)
     probe.ready()
     for transition, label in ((Transition.TRANSITION_CONFIGURE, "inactive"),
                               (Transition.TRANSITION_ACTIVATE, "active"),
@@ -45,8 +58,9 @@ def test_transitions_through_the_change_state_service(ros, processes: Processes)
     assert [m.data for m in probe.exits.wait(1)] == ["exit SIGINT inactive"]
 
 
-def test_exception_in_callback_still_sends_final_message(ros, processes: Processes) -> None:
-    probe = Probe(ros, processes, "-p", "autostart:=true")
+def test_exception_in_callback_still_sends_final_message(ros, processes: Processes,
+                                                         probe_argv: list[str]) -> None:
+    probe = Probe(ros, processes, "-p", "autostart:=true", argv=probe_argv)
     probe.ready()
     probe.ping.publish(String(data="crash"))
     assert [m.data for m in probe.exits.wait(1)] == ["exit error active"]
@@ -97,3 +111,8 @@ def test_is_active_only_in_active(ros) -> None:
         seen.append((node.lifecycle_state, node.is_active))
     assert seen == [("inactive", False), ("active", True), ("inactive", False), ("finalized", False)]
     assert State.PRIMARY_STATE_FINALIZED == node._state_machine.current_state[0]
+
+
+def test_unknown_executor_is_refused_before_start() -> None:
+    with pytest.raises(ValueError, match="executor must be one of: single, events, got 'threads'"):
+        run_node(ExoLifecycleNode, ["probe"], executor="threads")  # type: ignore[arg-type]
