@@ -14,17 +14,21 @@ from __future__ import annotations
 
 import base64
 import html
+import json
+import math
 import re
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
+from typing import Any
 
 from .errors import ExoError
 from .gait import Comparison
 from .study import Claim
 
 PAGE = "index.html"
+NAN = float("nan")
 NUMBER = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?\s*%?|[-+]?inf|nan|-")
 
 CSS = """
@@ -203,3 +207,102 @@ def paper_sections(figures: Sequence[Path], claims: Sequence[Claim], headlines: 
         sections.append(Section("Claims no figure carries", paragraphs=tuple(
             f"{verdict_text(c.reproduced)}: {c.name}. Paper: {c.paper}. Model: {c.numbers}" for c in rest)))
     return sections
+
+
+# -- beyond the paper -------------------------------------------------------------------------------
+def _f(v: float, fmt: str = ".1f") -> str:
+    return f"{v:{fmt}}" if isinstance(v, (int, float)) and math.isfinite(v) else "-"
+
+
+def pointed_feet_section(flat: Sequence[Comparison], pointed: Sequence[Comparison]) -> Section:
+    """The model with feet against the pointed-feet one at the same gaits (§1's statement)."""
+    rows, holds = [], []
+    for cf, cp in zip(flat, pointed, strict=True):
+        s = cf.exo.spec
+        for case in ("alone", "exo"):
+            rf, rp = getattr(cf, case), getattr(cp, case)
+            both = rf.success and rp.success
+            holds.append(both and rf.W > rp.W)
+            rows.append((case, f"{s.step_length:g}", f"{s.step_duration:g}", _f(rf.W), _f(rp.W),
+                         _f(rf.W / rp.W, ".2f") if both else "-", _f(rf.W_ds), _f(rp.W_ds)))
+    verdict = verdict_text(all(holds) if holds else None)
+    return Section(
+        "Flat feet against pointed feet",
+        ("Paper (§1): \"the energy consumption of the biped with the feet is more than of the biped without "
+         "feet (with pointed feet)\" (the authors' earlier model: the same links, no ankle torques, "
+         "double support with hip and knee impulses only).",
+         f"{verdict}: the model with feet spends more at {sum(holds)} of {len(holds)} (walker, gait) pairs. "
+         "W per step in J."),
+        tables=(Table(("walker", "L (m)", "T (s)", "W flat", "W pointed", "flat / pointed", "W_ds flat",
+                       "W_ds pointed"), tuple(rows)),))
+
+
+def breakeven_section(results: Sequence[Any], plot: Path | None) -> Section:
+    """Break-even payload and exoskeleton mass (exo_core.design.BreakevenResult)."""
+    paras, rows = [], []
+    for r in results:
+        what = "payload mass" if r.quantity.value == "payload_mass" else "exoskeleton mass scale"
+        root = _f(r.root, ".4g") + (r.unit or "")
+        if r.quantity.value == "exo_scale" and math.isfinite(r.root):
+            root += f" ({r.exo_mass_at_root:.1f} kg of exoskeleton)"
+        lo, hi = r.feasible_range
+        rows.append((what, r.status.value, root, f"{_f(lo, '.4g')} - {_f(hi, '.4g')}", str(r.evaluations)))
+        paras.append(f"{what}: {r.message}")
+    s = results[0].spec if results else None
+    head = ("Where the exoskeleton's economy (W_alone - W_exo) / W_alone crosses zero"
+            + (f" at L = {s.step_length:g} m, T = {s.step_duration:g} s" if s else "") +
+            ", by continuation along the varied quantity and Brent's method on each sign change.")
+    return Section("Break-even payload and exoskeleton mass", (head, *paras),
+                   tables=(Table(("varied", "status", "zero", "feasible over", "solves"), tuple(rows)),),
+                   figures=(Figure(plot, "Economy against payload mass and against the exoskeleton mass "
+                                         "scale; zeros and infeasible ranges marked."),) if plot else ())
+
+
+def optimal_gait_section(res: Any) -> Section:
+    """The cheapest (L, T) of each walker (exo_core.design.OptimalGaitResult)."""
+    rows = []
+    for case, c in res.cases.items():
+        o = c.optimum
+        rows.append((case, c.status.value, _f(o.step_length if o else NAN, ".4f"),
+                     _f(o.step_duration if o else NAN, ".4f"), _f(o.cot if o else NAN, ".1f"),
+                     _f(o.cot_per_kg if o else NAN, ".3f"), _f(c.cot_ratio, ".3f"),
+                     _f(c.delta_step_length, "+.3f"), _f(c.delta_step_duration, "+.3f"),
+                     ", ".join(c.active) or "-"))
+    b = res.box
+    return Section(
+        "The cheapest gait",
+        (f"Least cost of transport W / L (J/m; per kg of the mass that walks, J/(kg m)) for each walker over "
+         f"L in [{b.min_step_length:g}, {b.max_step_length:g}] m, T in [{b.min_step_duration:g}, "
+         f"{b.max_step_duration:g}] s, feasible gaits only; against the paper's (0.5 m, 0.5 s).",
+         f"{res.message}. Economy with each walker at its own optimum: {_f(100 * res.economy_at_optima)} %."),
+        tables=(Table(("walker", "where", "L* (m)", "T* (s)", "cot (J/m)", "cot (J/(kg m))",
+                       "cot / cot(paper)", "ΔL (m)", "ΔT (s)", "active"), tuple(rows)),))
+
+
+def map_section(map_dir: Path) -> Section:
+    """A map written by ``exo map`` (map.json and its heat maps)."""
+    try:
+        doc = json.loads((map_dir / "map.json").read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ExoError(f"map directory {map_dir} has no readable map.json: {exc.strerror or exc}.") from None
+    except json.JSONDecodeError as exc:
+        raise ExoError(f"map file {map_dir / 'map.json'} is not valid JSON (line {exc.lineno}).") from None
+    try:
+        x, y = doc["x"], doc["y"]
+        counts: dict[tuple[str, str], int] = {}
+        for p in doc["points"]:
+            counts[(p["case"], p["status"])] = counts.get((p["case"], p["status"]), 0) + 1
+        title = f"Map: {y['label']} against {x['label']}"
+        fixed = ", ".join(f"{k} = {v:g}" for k, v in doc.get("fixed", {}).items())
+        head = (f"{len(x['values'])} x {len(y['values'])} grid, x: {x['label']} ({x['unit']}) "
+                f"{min(x['values']):g}-{max(x['values']):g}, y: {y['label']} ({y['unit']}) "
+                f"{min(y['values']):g}-{max(y['values']):g}; fixed: {fixed}. "
+                f"{doc.get('mass_definition', '')}")
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ExoError(f"map file {map_dir / 'map.json'} is not an exo map (missing {exc}).") from None
+    rows = tuple((case, status, str(n)) for (case, status), n in sorted(counts.items()))
+    names = ("economy", "W", "cot_per_kg", "W_ds", "W_ss", "cot")
+    note = "grey cells have no gait, hatched cells fail a §3.3 check (map.csv gives each reason)"
+    figs = tuple(Figure(map_dir / f"map_{n}.png", f"{n}: {note}") for n in names
+                 if (map_dir / f"map_{n}.png").exists())
+    return Section(title, (head,), tables=(Table(("walker", "status", "points"), rows),), figures=figs)

@@ -78,8 +78,9 @@ def test_page_escapes_text_and_inlines_images(tmp_path: Path) -> None:
 @pytest.fixture(scope="module")
 def report(tmp_path_factory: pytest.TempPathFactory) -> tuple[subprocess.CompletedProcess[str], Path]:
     out = tmp_path_factory.mktemp("report")
-    p = subprocess.run([sys.executable, "-m", "exo_cli.main", "report", str(out), "--workers", "2"], cwd=ROOT,
-                       capture_output=True, text=True, timeout=600)
+    # the studies beyond the paper coarse (--quick); the optimal gait is covered below and in test_design
+    p = subprocess.run([sys.executable, "-m", "exo_cli.main", "report", str(out), "--workers", "2", "--quick",
+                        "--skip", "optimal-gait"], cwd=ROOT, capture_output=True, text=True, timeout=600)
     return p, out
 
 
@@ -105,6 +106,56 @@ def test_report_is_one_self_contained_page_with_figures_next_to_claims(report) -
     eco = (at["alone"].W - at["exo"].W) / at["alone"].W
     assert f"{100 * eco:.1f} %" in words
     assert (out / "sweep.json").exists() and (out / "figures" / "fig12_W.png").exists()
+
+
+def test_report_holds_the_studies_beyond_the_paper(report) -> None:
+    p, out = report
+    assert p.returncode == 0, p.stderr
+    text = (out / "index.html").read_text(encoding="utf-8")
+    words = " ".join(Page(text).text)
+    # pointed feet: the numbers on the page are the solver's (W_ss = 0 without ankle torques)
+    from dataclasses import replace
+
+    from exo_core.gait import GaitSpec, compare
+    from exo_core.params import FeetModel, ModelParams
+    pointed = compare(replace(ModelParams(), feet=FeetModel.POINTED), GaitSpec(0.5, 0.45))
+    assert "Flat feet against pointed feet" in words and f"{pointed.alone.W:.1f}" in words
+    assert pointed.alone.W_ss == 0.0 and pointed.exo.W_ss == 0.0
+    # break-even: both searches reported with a status, the plot inline
+    assert "Break-even payload and exoskeleton mass" in words
+    assert "payload mass" in words and "exoskeleton mass scale" in words
+    assert (out / "figures" / "breakeven.png").exists()
+    # the two default maps, computed into DIR/maps and shown with their heat maps
+    for name in ("L_T", "payload_mass_exo_scale"):
+        assert (out / "maps" / name / "map.json").exists(), name
+    assert words.count("Map: ") == 2 and text.count("data:image/png") >= 7 + 1 + 2 * 6
+    assert "The cheapest gait" not in words  # skipped
+
+
+def test_optimal_gait_section_renders_each_walker(tmp_path: Path) -> None:
+    from exo_core.design import SearchBox, optimal_gait
+    from exo_core.model import Case
+    from exo_core.report import optimal_gait_section
+    box = SearchBox(min_step_length=0.50, max_step_length=0.55, min_step_duration=0.45,
+                    max_step_duration=0.50, grid_step_length=2, grid_step_duration=2, tolerance=5e-3)
+    res = optimal_gait(box=box, cases=[Case.EXO])
+    section = optimal_gait_section(res)
+    page = Page(render_html("t", [section]))
+    cells = page.text
+    row = section.tables[0].rows[0]
+    assert row[0] == "exo" and row[1] == res.cases["exo"].status.value
+    o = res.cases["exo"].optimum
+    assert o is not None and f"{o.step_length:.4f}" in cells and f"{o.cot:.1f}" in cells
+
+
+def test_a_map_directory_that_is_not_a_map_is_a_clear_error(tmp_path: Path) -> None:
+    from exo_core.errors import ExoError
+    from exo_core.report import map_section
+    with pytest.raises(ExoError, match="has no readable map.json"):
+        map_section(tmp_path)
+    (tmp_path / "map.json").write_text('{"x": 1}', encoding="utf-8")
+    with pytest.raises(ExoError, match="is not an exo map"):
+        map_section(tmp_path)
 
 
 @pytest.mark.parametrize("args, text", [(["--workers", "0"], "--workers must be >= 1"),
