@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -28,7 +29,7 @@ from exo_core.maps import (
     run_map,
     write_map,
 )
-from exo_core.params import ModelParams, load_model
+from exo_core.params import FeetModel, ModelParams, load_model
 
 _DEFAULTS = {"L": "0.5", "T": "0.45", "payload_mass": "the model's (40)",
              "payload_offset": "the model's (0.1)", "exo_scale": "1"}
@@ -90,6 +91,9 @@ def add_map_parser(sub: Any) -> None:
     p.add_argument("--case", choices=["both", "alone", "exo"], default="both",
                    help="which walker (default both; the economy needs both)")
     p.add_argument("--model", metavar="FILE", help="model YAML (default: the paper's parameters)")
+    p.add_argument("--feet", choices=[f.value for f in FeetModel], default=None,
+                   help="flat (the paper's model) or pointed (no feet, no ankle torques); default: the model "
+                        "file's, else flat")
     p.add_argument("--friction", type=float, metavar="MU", help="friction coefficient (default: no cones)")
     p.add_argument("--clearance-tolerance", type=float, metavar="M", default=0.0,
                    help="swing-foot penetration still called admissible, m (default 0: the strict §3.3 "
@@ -155,6 +159,8 @@ def cmd_map(args: argparse.Namespace) -> int:
         if args.workers is not None and args.workers < 1:
             raise ExoError(f"--workers must be >= 1, got {args.workers}.")
         model = load_model(args.model) if args.model else ModelParams()
+        if args.feet is not None:
+            model = replace(model, feet=FeetModel(args.feet))
         options = SolverOptions(friction=args.friction, clearance_tolerance=args.clearance_tolerance)
         check(options)
         cases = ("alone", "exo") if args.case == "both" else (args.case,)

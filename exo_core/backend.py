@@ -3,7 +3,8 @@
 A :class:`Task` is a key, a top-level function and picklable arguments; its result must be a
 deterministic function of the arguments (a chain of gait points warm-started in a fixed order is
 one task), so a study gives the same numbers whichever backend ran it and whatever the number of
-workers. Three backends, one interface (:class:`Backend`):
+workers. Every task runs with single-threaded BLAS (:func:`call`, :func:`call_in_worker`): the
+thread count changes the last digits of some results. Three backends, one interface (:class:`Backend`):
 
 * :class:`InlineBackend`: in this process, one task at a time (``workers=1``);
 * :class:`LocalBackend`: a pool of local worker processes (default: one per core); the workers
@@ -58,6 +59,44 @@ class Task:
     points: int = 1
 
 
+def call(fn: Callable[..., Any], args: tuple[Any, ...]) -> Any:
+    """``fn(*args)`` with the BLAS/OpenMP thread pools limited to one thread, restored after (the
+    in-process backend).
+
+    The number of BLAS threads changes the order of some floating-point sums (measured: W_ds
+    differed in the last 1-12 digits between this process, with OpenBLAS on 2 threads, and a Dask
+    worker, whose nanny sets ``OPENBLAS_NUM_THREADS=1``); with one thread everywhere the results do
+    not depend on where a task ran or on the machine's core count (and the small matrices of a gait
+    gain nothing from more threads)."""
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1):
+        return fn(*args)
+
+
+_WORKER_LIMITED = False
+
+
+def limit_worker_blas() -> None:
+    """One BLAS thread for the rest of this (worker) process's life."""
+    global _WORKER_LIMITED
+    import scipy.linalg  # noqa: F401 - load every BLAS the solvers use before limiting them
+    import scipy.optimize  # noqa: F401
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(limits=1)
+    _WORKER_LIMITED = True
+
+
+def call_in_worker(fn: Callable[..., Any], args: tuple[Any, ...]) -> Any:
+    """``fn(*args)`` in a worker process (local pool or Dask): one BLAS thread, set once for the
+    whole process and never restored. A Dask worker runs several tasks at once in threads; a limit
+    restored when one task ends would give the others their threads back mid-task."""
+    if not _WORKER_LIMITED:
+        limit_worker_blas()
+    return fn(*args)
+
+
 class TaskFailed(ExoError):
     """A task raised in its worker (a defect: the solvers report failures in their results)."""
 
@@ -108,14 +147,15 @@ class InlineBackend(Backend):
         if not self._todo:
             return None
         task = self._todo.popleft()
-        return task.key, True, task.fn(*task.args)  # an exception propagates as is (same process)
+        return task.key, True, call(task.fn, task.args)  # an exception propagates as is (same process)
 
     def cancel(self) -> None:
         self._todo.clear()
 
 
-def _ignore_sigint() -> None:
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+def _init_worker() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the driver only
+    limit_worker_blas()  # also when forked from a process whose limit was lifted
 
 
 class LocalBackend(Backend):
@@ -126,12 +166,12 @@ class LocalBackend(Backend):
             raise ExoError(f"workers must be >= 1, got {workers}.")
         self.workers = workers
         self.description = f"{workers} local worker processes"
-        self._pool = ProcessPoolExecutor(max_workers=workers, initializer=_ignore_sigint)
+        self._pool = ProcessPoolExecutor(max_workers=workers, initializer=_init_worker)
         self._q: queue.Queue[Outcome] = queue.Queue()
         self._futures: dict[str, Future[Any]] = {}
 
     def submit(self, task: Task) -> None:
-        fut = self._pool.submit(task.fn, *task.args)
+        fut = self._pool.submit(call_in_worker, task.fn, task.args)
         self._futures[task.key] = fut
 
         def done(f: Future[Any], key: str = task.key) -> None:
@@ -212,7 +252,8 @@ class DaskBackend(Backend):
         self._run = uuid.uuid4().hex[:12]  # keys unique to this run on a shared scheduler
 
     def submit(self, task: Task) -> None:
-        fut = self.client.submit(task.fn, *task.args, key=f"exo-{self._run}-{task.key}", pure=False)
+        fut = self.client.submit(call_in_worker, task.fn, task.args, key=f"exo-{self._run}-{task.key}",
+                                 pure=False)
         self._futures[task.key] = fut
 
         def done(f: Any, key: str = task.key) -> None:
@@ -288,7 +329,8 @@ def run_tasks(backend: Backend, tasks: Iterable[Task],
             key, ok, value = out
             task = pending.pop(key)
             if not ok:
-                raise TaskFailed(f"task {key} failed in its worker: {type(value).__name__}: {value}.")
+                first = (str(value).strip().splitlines() or [""])[0].rstrip(".")
+                raise TaskFailed(f"task {key} failed in its worker: {type(value).__name__}: {first}.")
             for nt in on_result(task, value):
                 submit(nt)
     except BaseException:

@@ -58,15 +58,29 @@ def serial() -> MapResult:
     return run_map(MODEL, SPEC, workers=1)
 
 
+def _blas_threads() -> list[int]:
+    from threadpoolctl import threadpool_info
+
+    return [int(i["num_threads"]) for i in threadpool_info() if i["user_api"] == "blas"]
+
+
 @pytest.fixture(scope="module")
 def dask_client() -> Iterator[Any]:
     distributed = pytest.importorskip("distributed")
     cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
                                        dashboard_address=None)
     client = distributed.Client(cluster, set_as_default=False)
+    blas = _blas_threads()
     yield client
     client.close()
     cluster.close()
+    # its workers are threads of this process: they limited its BLAS to one thread for good
+    from threadpoolctl import threadpool_limits
+
+    from exo_core import backend
+
+    threadpool_limits(limits=max(blas))
+    backend._WORKER_LIMITED = False
 
 
 # -- the map ----------------------------------------------------------------------------------------
@@ -115,6 +129,22 @@ def test_point_model_carries_every_other_model_option() -> None:
     assert (m.payload.mass, m.payload.offset) == (10.0, 0.2)
     assert m.exo.trunk.mass == 2 * base.exo.trunk.mass and m.human == base.human
     assert replace(m, payload=base.payload, exo=base.exo) == base  # nothing else changed
+
+
+def test_a_model_option_is_carried_through_to_every_point() -> None:
+    from exo_core.gait import GaitSolver
+    from exo_core.params import FeetModel
+
+    pointed = replace(MODEL, feet=FeetModel.POINTED)
+    spec = make_map_spec(pointed, "L=0.5:0.52:2", "exo_scale=1", cases=("exo",))
+    res = run_map(pointed, spec, workers=1)
+    flat = run_map(MODEL, spec, workers=1)
+    direct = GaitSolver(pointed, Case.EXO).solve(GaitSpec(0.5, 0.45))
+    p = res.points["exo"][0][0]
+    assert p.W == direct.W and p.W_ds == direct.W_ds  # the anchor point is solved cold in both
+    # no ankle torque with pointed feet: no single-support work; the feet cost energy (paper)
+    assert all(q.W_ss == 0.0 and q.status.solved for q in res.points["exo"][0])
+    assert all(q.W > r.W for q, r in zip(flat.points["exo"][0], res.points["exo"][0], strict=True))
 
 
 def test_infeasible_points_are_marked_with_their_reason(tmp_path: Path, capsys: pytest.CaptureFixture[str]
@@ -219,6 +249,19 @@ def test_task_store_keeps_exact_floats_and_refuses_a_second_writer(tmp_path: Pat
     (tmp_path / "bad.jsonl").write_text("not json\n")
     with pytest.raises(ExoError, match="not a results file"):
         TaskStore(tmp_path / "bad.jsonl", {})
+
+
+def test_every_task_runs_with_single_threaded_blas(dask_client: Any) -> None:
+    # the BLAS thread count changes the last digits of the double support's energy (measured between
+    # this process and a Dask worker, whose nanny sets OPENBLAS_NUM_THREADS=1): every backend runs a
+    # task with one thread, and the caller's setting is left as it was
+    before = _blas_threads()
+    out: list[list[int]] = []
+    run_tasks(InlineBackend(), [Task("t", _blas_threads, ())], lambda t, r: out.append(r) or [])
+    assert out and set(out[0]) == {1}
+    assert _blas_threads() == before  # restored in this process
+    run_tasks(DaskBackend(dask_client), [Task("t", _blas_threads, ())], lambda t, r: out.append(r) or [])
+    assert len(out) == 2 and set(out[1]) == {1}
 
 
 def test_run_tasks_submits_follow_ups_and_cancels_on_interrupt() -> None:
