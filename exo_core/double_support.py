@@ -35,27 +35,61 @@ sub-phases, (21), (23)-(28), the constraints (43)/(44), and the energy (33)/(41)
 terms. Unknowns and equations: 29 and 27 with the exoskeleton, 28 and 25 alone, so the solution
 set keeps its dimension (2 / 3) and is minimised in the same way.
 
-The energy is continuous but not smooth, and has local minima; the minimiser is a global grid
-search over the feasible polytope followed by zooming and a local polish (see
-:func:`solve_double_support`); tests compare it with a much denser independent search.
+How it is minimised (:func:`minimise`; the problem is the paper's, only the method is ours). The
+energy is a sum of terms ``|I_t| g_t`` (eqs. 34-38: g_t = |b + a| / 2 without a sign change of the
+joint rate, (a^2 + b^2) / (2 |a - b|) with one) of affine functions of the free parameters p. It is
+continuous, smooth except on the hyperplanes I_t = 0 (*kinks*; at a sign change of a rate the two
+formulas join with equal first derivatives) and **not convex**: a product of two affine functions
+of p has an indefinite Hessian in general, and the global search below finds distinct local
+minima. So it is not a linear program either (no exact LP or convex solve gives the global
+minimum). The minimum sits on a *face*: the intersection of some kinks (joints that apply no
+impulse) and some active constraints; at the paper's points it is a vertex (exo: I1^+ = 0 and
+I_r2y = 0; alone: I2^- = 0, I2^+ = 0 and V_1y = 0), elsewhere also an edge or a 2-face.
+
+* Global search (:func:`minimise`): the energy on a grid over the feasible polytope's bounding box
+  (61^2 points exo, 23^3 alone), then from its best distinct points the exact local minimisation
+  :func:`exo_core.fastds.local_min`: an active-set method on the kinks and constraints (Newton on
+  the face, the multipliers decide which hyperplane leaves it). It ends on a point whose first-
+  and second-order local-optimality conditions it has verified (``DSResult.certified``) to
+  machine precision, so the result is a continuous function of the state wherever the lowest
+  basin does not change. (It replaced a zoom and an SLSQP polish that stopped short of kinked
+  minima: up to 1.06e-3 J above the minimum in ~1 of 13 solves of the plant's first step alone
+  after a 1e-12 perturbation of the state.) Tests compare it with a much denser independent search.
+* Warm path (:func:`minimise_from`): for a state near the one of a previous global search (the
+  plant's next step), each local minimum that search found is re-optimised exactly from where it
+  was; certified minima replace the grid, otherwise the global search runs.
 """
 
 from __future__ import annotations
 
 import functools
 import itertools
-from collections.abc import Callable
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from enum import Enum
 
 import numpy as np
-from scipy.optimize import linprog, minimize
+from scipy.optimize import linprog
 
 from . import fastds
 from .model import D_MATRIX, Array, Biped, Case
 
 #: Constraint violation still called feasible (N*s, rad/s).
 FEASIBILITY_TOL = 1e-9
+#: Local minima kept from the global search: the grid's best distinct points are descended from.
+KEPT_MINIMA = 4
+#: Iteration limit of one exact local minimisation (fastds.local_min; a few are typical).
+LOCAL_ITERATIONS = 200
+#: Default of ``warm_radius`` (inf norm of the state change, rad and rad/s, from the global search
+#: whose local minima a warm start re-optimises; see :func:`minimise_from`).
+WARM_RADIUS = 1e-4
+
+
+class DSPath(Enum):
+    """How a double-support minimum was found."""
+
+    GLOBAL = "global"  # grid over the feasible polytope, exact local minimisation from its best points
+    WARM = "warm"  # the local minima of a nearby global search, each re-optimised exactly (minimise_from)
 
 
 class DSStatus(Enum):
@@ -180,7 +214,27 @@ class DSResult:
     friction_needed: tuple[float, float, float] = (float("nan"),) * 3  # per sub-phase
     free_params: Array = field(default_factory=lambda: np.zeros(0))
     z: Array = field(default_factory=lambda: np.zeros(0))
-    evaluations: int = 0
+    evaluations: int = 0  # energy evaluations of the grid plus iterations of the local minimisations
+    path: DSPath = DSPath.GLOBAL
+    #: the first-order (KKT: multipliers of the active constraints >= 0, of the kinks within their
+    #: subgradient) and second-order (on the face) local-optimality conditions hold at the result
+    certified: bool = False
+    minima: tuple[DSMinimum, ...] = ()  # distinct local minima found, lowest (the result) first
+    #: (x, xdot^b, xdot^a) of the global search the minima descend from (warm starts measure from it)
+    reference: tuple[Array, Array, Array] | None = None
+    key: tuple[object, ...] = ()  # walker, options and layout of the problem (warm starts need the same)
+
+
+@dataclass(frozen=True)
+class DSMinimum:
+    """One local minimum: the unknowns z (n,), its face (:func:`exo_core.fastds.local_min`: constraint
+    rows of :meth:`DoubleSupportProblem.polytope`, then m + t for the kink I_t = 0 of human term t),
+    its energy W (J), and whether the local-optimality conditions were verified there."""
+
+    z: Array
+    face: tuple[int, ...]
+    W: float
+    certified: bool
 
 
 def friction_ratio(ix: float, iy: float, tol: float = 1e-9) -> float:
@@ -417,20 +471,58 @@ class DoubleSupportProblem:
 
 def solve_double_support(biped: Biped, x: Array, v_before: Array, v_after: Array,
                          options: DSOptions | None = None, warm: Array | None = None,
-                         grid: int | None = None, zoom_rounds: int = 8) -> DSResult:
+                         grid: int | None = None, previous: DSResult | None = None,
+                         warm_radius: float = WARM_RADIUS) -> DSResult:
     """Minimise the human's double-support energy over the impulses satisfying (21)-(29).
 
     ``x`` configuration at T (7,), ``v_before`` = xdot^b, ``v_after`` = xdot^a in the same leg
     labelling (leg 2 in front, about to become the stance leg). ``warm`` are free parameters
-    from a neighbouring solution, tried first. Returns a :class:`DSResult`.
+    from a neighbouring solution, added to the global search's starts. ``previous``: the result of
+    a nearby double support of the same walker and options (the plant's previous step): when the
+    state is within ``warm_radius`` of the state of the global search its local minima come from
+    (:attr:`DSResult.reference`), each of those minima is re-optimised exactly from where it was
+    (:func:`minimise_from`) instead of searching globally; if any of them is not certified, the
+    global search runs. Returns a :class:`DSResult`.
     """
     prob = DoubleSupportProblem(biped, x, v_before, v_after, options)
-    return minimise(prob, warm=warm, grid=grid, zoom_rounds=zoom_rounds)
+    if previous is not None:
+        res = minimise_from(prob, previous, warm_radius)
+        if res is not None:
+            return res
+    return minimise(prob, warm=warm, grid=grid)
 
 
-def minimise(prob: DoubleSupportProblem, warm: Array | None = None, grid: int | None = None,
-             zoom_rounds: int = 8) -> DSResult:
-    """Global grid + zoom + polish minimisation of :meth:`DoubleSupportProblem.energy`."""
+def _key(prob: DoubleSupportProblem) -> tuple[object, ...]:
+    """What must agree for the local minima of one problem to warm-start another."""
+    return (prob.biped.model, prob.case, prob.options, tuple(prob.layout.names), prob.G.shape[0])
+
+
+def _local(prob: DoubleSupportProblem, terms: tuple[Array, ...], Gp: Array, gp: Array, p0: Array,
+           face: tuple[int, ...] = ()) -> tuple[Array, float, bool, tuple[int, ...], int]:
+    """:func:`fastds.local_min` from p0 (and the start face): (p, W, certified, face, iterations)."""
+    cI, BI, cb, Bb, ca, Ba = terms
+    p, w, status, W, _, it = fastds.local_min(np.ascontiguousarray(p0, dtype=float), cI, BI, cb, Bb, ca, Ba,
+                                              Gp, gp, np.asarray(face, dtype=np.int64), FEASIBILITY_TOL,
+                                              LOCAL_ITERATIONS)
+    return (np.asarray(p), float(w), status == fastds.LOCAL_KKT, tuple(int(k) for k in W if k >= 0), int(it))
+
+
+def _distinct(prob: DoubleSupportProblem, found: Sequence[tuple[Array, float, bool, tuple[int, ...]]]
+              ) -> list[tuple[Array, float, bool, tuple[int, ...]]]:
+    """The distinct points of ``found`` (several starts may reach the same minimum), lowest first."""
+    out: list[tuple[Array, float, bool, tuple[int, ...]]] = []
+    for cand in sorted(found, key=lambda c: c[1]):
+        if not np.isfinite(cand[1]):
+            continue
+        if all(np.abs(cand[0] - o[0]).max() > 1e-7 * (1.0 + np.abs(o[0]).max()) for o in out):
+            out.append(cand)
+    return out
+
+
+def minimise(prob: DoubleSupportProblem, warm: Array | None = None, grid: int | None = None) -> DSResult:
+    """Global minimisation of :meth:`DoubleSupportProblem.energy`: a grid over the feasible polytope's
+    bounding box, then the exact local minimisation (:func:`fastds.local_min`) from the best distinct
+    grid points (``KEPT_MINIMA``) and from ``warm``; the lowest local minimum is the result."""
     d = prob.dof
     Gp, gp = prob.polytope()
     bounds = _bounds(Gp, gp)
@@ -440,27 +532,23 @@ def minimise(prob: DoubleSupportProblem, warm: Array | None = None, grid: int | 
                         f"({', '.join(sorted(set(prob.constraint_names)))})")
     lo, hi = bounds
     terms = prob.affine_terms()
-    evals = 0
-
-    def feval(P: Array) -> Array:
-        nonlocal evals
-        evals += len(P)
-        return np.asarray(fastds.energy_points(np.ascontiguousarray(P, dtype=float), *terms, Gp, gp,
-                                               FEASIBILITY_TOL))
-
+    # rows that cannot bind anywhere in the box change no grid point's feasibility
+    binding = np.maximum(Gp * lo, Gp * hi).sum(axis=1) > gp - FEASIBILITY_TOL
+    Gb, gb = np.ascontiguousarray(Gp[binding]), np.ascontiguousarray(gp[binding])
     k = grid or (61 if d <= 2 else 23)
     axes = [np.linspace(lo[i], hi[i], k) for i in range(d)]
     P = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, d)
     if warm is not None and warm.shape == (d,):
         P = np.vstack([P, warm[None, :]])
-    W = feval(P)
+    W = np.asarray(fastds.energy_points(np.ascontiguousarray(P), *terms, Gb, gb, FEASIBILITY_TOL))
+    evals = len(P)
     if not np.isfinite(W).any():
         # feasible set thinner than the grid: use the LP's Chebyshev-like centre
         centre = _interior_point(Gp, gp)
         if centre is None:
             return DSResult(False, DSStatus.INFEASIBLE, "the feasible set of impulses is empty")
         P = centre[None, :]
-        W = feval(P)
+        W = np.asarray(fastds.energy_points(P, *terms, Gp, gp, FEASIBILITY_TOL))
     order = np.argsort(W)
     starts: list[Array] = []
     for idx in order:
@@ -469,52 +557,69 @@ def minimise(prob: DoubleSupportProblem, warm: Array | None = None, grid: int | 
         cand = P[idx]
         if all(np.abs(cand - s).max() > 2 * (hi - lo).max() / k for s in starts):
             starts.append(cand)
-        if len(starts) >= 4:
+        if len(starts) >= KEPT_MINIMA:
             break
-    best_p, best_w = P[order[0]], W[order[0]]
-    step = (hi - lo) / (k - 1)
+    if warm is not None and warm.shape == (d,) and np.isfinite(W[-1]):
+        starts.append(P[-1])
+    found: list[tuple[Array, float, bool, tuple[int, ...]]] = []
     for s in starts:
-        p, w = _zoom(feval, s, step, zoom_rounds, d)
-        if w < best_w:
-            best_p, best_w = p, w
-    best_p, best_w = _polish(prob, terms, best_p, best_w, Gp, gp)
-    z = prob.z_of(best_p)
-    return _result(prob, best_p, z, evals, lo, hi)
+        p, w, cert, face, it = _local(prob, terms, Gp, gp, s)
+        evals += it
+        found.append((p, w, cert, face))
+    minima = _distinct(prob, found)
+    best_p, best_w = (minima[0][0], minima[0][1]) if minima else (P[order[0]], float(W[order[0]]))
+    if not minima or best_w > float(W[order[0]]):  # cannot happen (a descent method); a safeguard
+        minima = [(P[order[0]], float(W[order[0]]), False, ())] + minima
+        best_p = P[order[0]]
+    return _result(prob, best_p, prob.z_of(best_p), evals, DSPath.GLOBAL, minima,
+                   (prob.x.copy(), prob.vb.copy(), prob.va.copy()))
 
 
-def _zoom(f: Callable[[Array], Array], p: Array, step: Array, rounds: int, d: int) -> tuple[Array, float]:
-    """Repeated local grids around the best point, shrinking by 3 each round."""
-    best_p = p.copy()
-    best_w = float(f(best_p[None, :])[0])
-    span = step.copy()
-    for _ in range(rounds):
-        k = 9 if d <= 2 else 7
-        axes = [np.linspace(best_p[i] - span[i], best_p[i] + span[i], k) for i in range(d)]
-        P = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, d)
-        W = f(P)
-        j = int(np.argmin(W))
-        if W[j] <= best_w:
-            best_p, best_w = P[j], float(W[j])
-        span = span / 3.0
-    return best_p, best_w
+def minimise_from(prob: DoubleSupportProblem, previous: DSResult, radius: float = WARM_RADIUS
+                  ) -> DSResult | None:
+    """The warm path: every local minimum of ``previous`` re-optimised exactly on ``prob``.
 
+    Applies when ``previous`` solved the same walker with the same options and ``prob``'s state
+    (x, xdot^b, xdot^a) is within ``radius`` (inf norm, rad and rad/s) of the state of the global
+    search the minima come from (:attr:`DSResult.reference`: the radius does not grow with a chain
+    of warm solves). Each minimum's unknowns are projected onto ``prob``'s solution set and
+    :func:`fastds.local_min` starts on its face (where that point is no longer feasible: at the
+    projection itself, if that is); all must end certified (first- and second-order
+    local-optimality conditions), the lowest is the result. None when it does not apply or a
+    minimum is not certified: the caller then searches globally.
 
-def _polish(prob: DoubleSupportProblem, terms: tuple[Array, ...], p: Array, w: float, Gp: Array,
-            gp: Array) -> tuple[Array, float]:
-    """Local SLSQP from p on the (piecewise smooth) energy, with its analytic (sub)gradient; kept
-    only if it improves and stays feasible."""
-    cons = [{"type": "ineq", "fun": lambda q: gp - Gp @ q, "jac": lambda q: -Gp}]
-    try:
-        res = minimize(lambda q: fastds.energy_and_gradient(np.asarray(q, float), *terms), p, jac=True,
-                       method="SLSQP", constraints=cons, options={"maxiter": 100, "ftol": 1e-12})
-    except (ValueError, FloatingPointError):
-        return p, w
-    if res.x is not None and np.all(np.isfinite(res.x)):
-        z = prob.z_of(res.x)
-        wn = float(prob.energy(z))
-        if prob.violation(z) <= FEASIBILITY_TOL and wn < w:
-            return np.asarray(res.x), wn
-    return p, w
+    The problem is not convex, so no local condition proves a minimum global. This is exact for the
+    basins the global search found; it assumes that within ``radius`` no basin that search did not
+    find becomes the lowest. Measured (tests/core/test_ds_warm.py and the module notes): over the
+    gaits of L 0.3-0.7 m, T 0.35-0.6 s and the plant's steps, state changes up to 1e-3 gave the
+    global search's W_ds to 1e-12 in every case; the first difference appeared at 3e-3 (a basin
+    the earlier grid had not sampled), so the default radius ``WARM_RADIUS`` is 1e-4.
+    """
+    if not previous.minima or previous.reference is None or previous.key != _key(prob):
+        return None
+    x0, vb0, va0 = previous.reference
+    dist = max(float(np.abs(prob.x - x0).max()), float(np.abs(prob.vb - vb0).max()),
+               float(np.abs(prob.va - va0).max()))
+    if not dist <= radius:
+        return None
+    Gp, gp = prob.polytope()
+    terms = prob.affine_terms()
+    found: list[tuple[Array, float, bool, tuple[int, ...]]] = []
+    evals = 0
+    for m in previous.minima:
+        p0 = prob.N.T @ (m.z - prob.z0)
+        p, w, cert, face, it = _local(prob, terms, Gp, gp, p0, m.face)
+        if not np.isfinite(w):  # the old face's point is no longer feasible: start where it was
+            p, w, cert, face, it = _local(prob, terms, Gp, gp, p0)
+        evals += it
+        if not cert:
+            return None
+        found.append((p, w, cert, face))
+    minima = _distinct(prob, found)
+    if not minima:
+        return None
+    return _result(prob, minima[0][0], prob.z_of(minima[0][0]), evals, DSPath.WARM, minima,
+                   previous.reference)
 
 
 @functools.lru_cache(maxsize=16)
@@ -525,11 +630,16 @@ def _combinations(m: int, d: int) -> np.ndarray:
 def _bounds(Gp: Array, gp: Array) -> tuple[Array, Array] | None:
     """Bounding box of the feasible polytope in p; None when it is empty.
 
-    Up to 4 free parameters by enumerating the vertices (compiled); otherwise, or when the
-    enumeration finds no vertex (empty or degenerate set), by 2 dof linear programs.
+    With 2 or 3 free parameters from the polytope's edges (:func:`fastds.edge_bounds`), with 4 by
+    enumerating its vertices (both compiled); otherwise, or when they find nothing (empty or
+    degenerate set), by 2 dof linear programs.
     """
     m, d = Gp.shape
-    if d <= 4:
+    if d in (2, 3):
+        lo, hi, found = fastds.edge_bounds(Gp, gp, FEASIBILITY_TOL)
+        if found:
+            return np.asarray(lo), np.asarray(hi)
+    elif d <= 4:
         lo, hi, found = fastds.vertex_bounds(Gp, gp, _combinations(m, d), FEASIBILITY_TOL)
         if found:
             return np.asarray(lo), np.asarray(hi)
@@ -558,7 +668,9 @@ def _interior_point(Gp: Array, gp: Array) -> Array | None:
     return np.asarray(res.x[:d])
 
 
-def _result(prob: DoubleSupportProblem, p: Array, z: Array, evals: int, lo: Array, hi: Array) -> DSResult:
+def _result(prob: DoubleSupportProblem, p: Array, z: Array, evals: int, path: DSPath,
+            minima: list[tuple[Array, float, bool, tuple[int, ...]]],
+            reference: tuple[Array, Array, Array] | None) -> DSResult:
     L = prob.layout
     em, ep = prob.energy_terms(z)
     Im = np.zeros(6)
@@ -583,4 +695,7 @@ def _result(prob: DoubleSupportProblem, p: Array, z: Array, evals: int, lo: Arra
         energy_minus=em, energy_plus=ep,
         friction_needed=(friction_ratio(gm[0], gm[1]), friction_ratio(gi[0], gi[1]),
                          friction_ratio(gpl[0], gpl[1])),
-        free_params=np.asarray(p, float), z=np.asarray(z, float), evaluations=evals)
+        free_params=np.asarray(p, float), z=np.asarray(z, float), evaluations=evals, path=path,
+        certified=bool(minima and minima[0][2] and np.array_equal(minima[0][0], p)),
+        minima=tuple(DSMinimum(prob.z_of(q), face, w, cert) for q, w, cert, face in minima),
+        reference=reference, key=_key(prob))

@@ -81,6 +81,12 @@ class SolverOptions:
     jacobian_coarsening: int = param(8, "ratio of the shooting Jacobian's RK4 step to the flow's", "", 1, 64)
 
 
+#: Re-planning by Newton-chord (:meth:`GaitSolver.replan_from`): the largest change of the start
+#: configuration (rad, inf norm) from a re-planned neighbour whose sensitivity is reused, and the
+#: chord iterations (one integration each) before falling back to multiple shooting.
+CHORD_RADIUS = 0.05
+CHORD_ITERATIONS = 6
+
 #: Where the seeds of :meth:`GaitSolver.seeds` are known to reach the human-like branch (the paper's
 #: stick-figure point, §5.1); continuation starts here when no seed converges at the asked point.
 REFERENCE_POINT = (0.5, 0.45)
@@ -165,6 +171,11 @@ class BVPResult:
     branches_seen: int = 0
     spec: GaitSpec | None = None  # where it was solved
     nodes: Array = field(default_factory=lambda: np.zeros((0, 0)))  # (M+1, 2n) states at t = kT/M
+    #: re-planned steps (:meth:`GaitSolver.replan_from`): the reduced start configuration p0 (n,), and
+    #: the sensitivity d p(T) / d (p0, w0) (n, 2n) near the solution (the chained multiple-shooting
+    #: segment sensitivities, :meth:`GaitSolver.sensitivity`), reused by the next re-plan
+    start: Array = field(default_factory=lambda: np.zeros(0))
+    sensitivity: Array = field(default_factory=lambda: np.zeros((0, 0)))
 
 
 @dataclass
@@ -384,7 +395,14 @@ class GaitSolver:
         step (with the chained segment Jacobians) makes the whole-step residual, which is what is
         reported and checked, small. Returns (w0*, |single-shooting residual|_inf, iterations).
         """
-        n, M = self.dyn.n, self.options.shooting_segments
+        w, res, it, _ = self._multiple_shooting(spec, nodes, start)
+        return w, res, it
+
+    def _multiple_shooting(self, spec: GaitSpec, nodes: Array, start: Array | None = None
+                           ) -> tuple[Array, float, int, Array]:
+        """:meth:`multiple_shooting`, also returning the chained sensitivity d p(T) / d (p0, w0)
+        (n, 2n) at the last Newton iterate (the re-planner's chord reuses it)."""
+        n = self.dyn.n
         m2 = 2 * n
         X = self.shooting_unknowns(nodes)
 
@@ -416,14 +434,12 @@ class GaitSolver:
             X, R, norm = X + lam * dX, Rn, nn
         w = X[:n].copy()
         if not np.isfinite(norm):
-            return w, float("inf"), it
+            return w, float("inf"), it, np.zeros((0, 0))
         if S is None:  # the guess was already a root
             S = self.shooting_jacobian(spec, X, start)[1]
-        # single-shooting polish: d p(T) / d w0 is the product of the segment sensitivities
-        Jss = S[0][:m2, n:m2]
-        for k in range(1, M):
-            Jss = S[k][:m2, :m2] @ Jss
-        Jss = Jss[:n]
+        # single-shooting polish: d p(T) / d (p0, w0) is the product of the segment sensitivities
+        K = self._chained(S)
+        Jss = K[:, n:m2]
         res = self.residual(spec, w, start)
         for _ in range(3):
             if not np.all(np.isfinite(res)) or float(np.abs(res).max()) < tol:
@@ -434,27 +450,96 @@ class GaitSolver:
                 break
             w, res = w_new, res_new
         r = float(np.abs(res).max())
-        return w, (r if np.isfinite(r) else float("inf")), it
+        return w, (r if np.isfinite(r) else float("inf")), it, K
+
+    def _chained(self, S: Array) -> Array:
+        """d p(T) / d (p0, w0) (n, 2n): the product of the segment sensitivities S (M, 2n+1, 2n)."""
+        n2 = 2 * self.dyn.n
+        K = S[0][:n2, :n2]
+        for k in range(1, len(S)):
+            K = S[k][:n2, :n2] @ K
+        return np.array(K[: self.dyn.n])
+
+    def sensitivity(self, spec: GaitSpec, nodes: Array, start: Array | None = None) -> Array:
+        """d p(T) / d (p0, w0) (n, 2n) of the step through the node states ``nodes`` (M+1, 2n; node 0
+        the start, its angles those of ``start``): the segment sensitivities of
+        :meth:`shooting_jacobian` (forward differences on the coarse grid), chained. Over a quarter of
+        the step the differences are accurate where over the whole step (the biped alone's very
+        sensitive map) a forward difference is off by tens of percent in some directions."""
+        _, _, S = self._segments(spec, self.shooting_unknowns(nodes), True, start)
+        return self._chained(S)
+
+    def _chord_replan(self, spec: GaitSpec, start: Array, p0: Array, warm: BVPResult) -> BVPResult | None:
+        """Newton-chord on the single-shooting residual with ``warm``'s sensitivity: the first-order
+        prediction ``w = w_warm - (dp(T)/dw0)^-1 dp(T)/dp0 (p0 - p0_warm)``, then chord steps, one
+        integration each, until the residual is below 1e-2 newton_tol (as multiple shooting's polish
+        makes it). A solved plan as ``warm`` (no sensitivity yet, started at the boundary
+        configuration) gets one of :meth:`sensitivity` through its nodes. None when ``warm``'s start
+        is further than ``CHORD_RADIUS`` or the iteration does not contract by half per step."""
+        n, M = self.dyn.n, self.options.shooting_segments
+        if not (warm.success and warm.spec == spec and warm.w0.shape == (n,)):
+            return None
+        K, w_start = warm.sensitivity, warm.start
+        if w_start.shape != (n,):  # a solved plan: from the boundary configuration
+            w_start = self.boundary(spec)[1]
+        dp = p0 - w_start
+        if not float(np.abs(dp).max()) <= CHORD_RADIUS:
+            return None
+        try:
+            if K.shape != (n, 2 * n):  # a plan has none yet: one sweep through its nodes
+                if warm.nodes.shape != (M + 1, 2 * n):
+                    return None
+                K = self.sensitivity(spec, warm.nodes)
+            w = warm.w0 - np.linalg.solve(K[:, n:], K[:, :n] @ dp)
+            tol = 1e-2 * self.options.newton_tol
+            prev = np.inf
+            for it in range(1, CHORD_ITERATIONS + 1):
+                r = self.residual(spec, w, start)
+                norm = float(np.abs(r).max())
+                if not np.isfinite(norm) or norm > 0.5 * prev:
+                    return None
+                if norm < tol:
+                    return BVPResult(True, BVPStatus.CONVERGED, "re-planned from the actual configuration "
+                                     "(Newton-chord)", w, norm, it, spec=spec, nodes=warm.nodes,
+                                     start=p0.copy(), sensitivity=K)
+                prev = norm
+                w = w - np.linalg.solve(K[:, n:], r)
+        except np.linalg.LinAlgError:
+            return None
+        return None
 
     def replan_from(self, spec: GaitSpec, start: Array, warm: BVPResult) -> BVPResult:
         """The step re-planned from the configuration ``start`` (5 angles, stance frame) to the
-        boundary configuration at T, by multiple shooting from the neighbouring solution ``warm``.
+        boundary configuration at T, from the neighbouring solution ``warm``.
 
         What the simulated human does at each touchdown (the plant): plan the next single support
         from where it is, so configuration errors do not grow along the unstable ballistic orbit.
         The result is not checked for human-likeness (it is a correction of a human-like step).
+
+        If ``warm`` is itself a re-plan from this configuration it is returned. If it is a re-plan
+        from a start within ``CHORD_RADIUS``, its sensitivity drives a Newton-chord iteration
+        (:meth:`_chord_replan`: typically one integration where multiple shooting needs five or
+        more); otherwise, or if the chord does not converge fast, multiple shooting from ``warm``'s
+        motion. Either way the single-shooting residual ends below 1e-2 ``newton_tol`` (the same root
+        to that accuracy); the result carries its start and sensitivity for the next re-plan.
         """
-        nodes = self.warm_nodes(spec, warm)
         _, p0, _ = self.boundary(spec, start)
+        if (warm.success and warm.spec == spec and warm.start.shape == p0.shape
+                and np.array_equal(warm.start, p0)):
+            return warm  # re-planned from this very configuration already
+        chord = self._chord_replan(spec, start, p0, warm)
+        if chord is not None:
+            return chord
+        nodes = self.warm_nodes(spec, warm)
         nodes[0, : self.dyn.n] = p0
-        w, res, it = self.multiple_shooting(spec, nodes, start)
+        w, res, it, K = self._multiple_shooting(spec, nodes, start)
         if not (res < self.options.newton_tol and np.all(np.isfinite(w))):
             return BVPResult(False, BVPStatus.NOT_CONVERGED,
                              "the step could not be re-planned from the actual configuration "
                              f"(residual {res:.2g})",
                              w, res, it, spec=spec)
         return BVPResult(True, BVPStatus.CONVERGED, "re-planned from the actual configuration", w, res, it,
-                         spec=spec, nodes=self.node_states(spec, w, start))
+                         spec=spec, nodes=self.node_states(spec, w, start), start=p0.copy(), sensitivity=K)
 
     def features(self, spec: GaitSpec, w0: Array) -> Features:
         """Features of the motion from ``w0`` (see :class:`Features`)."""

@@ -263,6 +263,7 @@ class Plant:
         self._out = np.zeros(4)
         self.exo = solver.case is Case.EXO
         self.steps: list[StepRecord] = []
+        self._ds_last: dict[DSBrakes, DSResult] = {}  # last double support per brake pattern (warm starts)
         self._events: list[PlantEvent] = []  # reported by the next advance()
         self.set_plan(plan)
         self.start: StepRecord | None = None  # the push-off from standing (its W_ds is the start cost)
@@ -285,7 +286,7 @@ class Plant:
         if not plan.success or plan.ds is None:
             raise ExoError(f"the plant needs a solved gait, got: {plan.message}")
         self._next_plan = plan
-        self._last_bvp: BVPResult | None = None
+        self._replans: list[BVPResult] = []  # the last re-planned steps (warm starts of the next re-plans)
         if not hasattr(self, "plan"):
             self._adopt_plan()
 
@@ -643,7 +644,12 @@ class Plant:
             v_after, W_ds, status, ok, ds = v_a, 0.0, DSStatus.OPTIMAL, True, None
             replan_note += "; start from standing (push-off not modelled, no energy counted)"
         elif mode is not ImpulseMode.OPEN_LOOP:
-            ds = solve_double_support(b, x, v_b, v_a, DSOptions(friction=self.config.friction, brakes=brakes))
+            # warm: the previous step's local minima with the same brakes, re-optimised exactly where
+            # the state is close to theirs (a periodic walk); otherwise the global search
+            ds = solve_double_support(b, x, v_b, v_a, DSOptions(friction=self.config.friction, brakes=brakes),
+                                      previous=self._ds_last.get(brakes))
+            if ds.minima:
+                self._ds_last[brakes] = ds
             ok = ds.status is not DSStatus.INFEASIBLE
             v_after = (ds.v_plus if wait else ds.v_after) if ok else v_b
             W_ds = (float(ds.energy_minus.sum()) if wait else ds.W_ds) if ok else float("nan")
@@ -709,10 +715,16 @@ class Plant:
         ``planned``; and a note for the event when a re-plan failed."""
         if self.config.impulses is not ImpulseMode.ADAPTIVE:
             return planned, ""
-        replan = self.solver.replan_from(plan.spec, q, self._last_bvp or plan.bvp)
+        # warm start: the last re-plan from the nearest configuration (with the brake logic in the loop
+        # the impact's and the delayed push-off's starts alternate; each is close to its previous one)
+        p0 = self.solver.boundary(plan.spec, q)[1]
+        same = [r for r in self._replans if r.spec == plan.spec and r.start.shape == p0.shape]
+        warm = min(same, key=lambda r: float(np.abs(r.start - p0).max())) if same else plan.bvp
+        replan = self.solver.replan_from(plan.spec, q, warm)
         if not replan.success:
             return planned, f"; {replan.message}, the planned rates are used"
-        self._last_bvp = replan
+        if replan is not warm:
+            self._replans = (self._replans + [replan])[-2:]
         return np.asarray(self.solver.dyn.S @ replan.w0, float), ""
 
     def _push_off(self) -> list[PlantEvent]:
