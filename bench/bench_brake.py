@@ -14,11 +14,13 @@
    right loaded, left on, right off, left loaded, right on; 4 of 6 messages change a command with
    ``debounce`` 0, ``min_swing_time`` 0) and measures, for each message that changes a command, publish
    (``time.monotonic_ns`` just before ``publish``) -> reception of the brake command in this process.
-   Brake node and relay are measured in the same run, interleaved: alternating blocks of ``--block``
-   events, same rate (small blocks, so that both see the same load on a shared machine).
-   ``stale_timeout`` 2 s so the brake node's feet do not go stale while the relay's block runs (the phase
-   topic is watched: any fail-safe entry after the warm-up is reported). ``--repeat N``: N such runs, each
-   with fresh processes and the load average printed before and after. Target:
+   Brake node and relay are measured in the same run, interleaved message by message (default
+   ``--block 0``: each target gets ``--rate`` messages per second, the relay's half a period after the
+   brake node's, so that both see the same load on a shared machine; alternating blocks of 50 events gave
+   p99 ratios of 1.36, 0.51 and 3.00 in three consecutive runs), or in alternating blocks of ``--block``
+   events. ``stale_timeout`` 2 s so the brake node's feet do not go stale while a relay block runs (the
+   phase topic is watched: any fail-safe entry after the warm-up is reported). ``--repeat N``: N such
+   runs, each with fresh processes and the load average printed before and after. Target:
    p99(brake) <= 1.25 x p99(relay).
 
 Run: ``PYTHONPATH=. .venv/bin/python bench/bench_brake.py [--events N] [--rate HZ] [--block N] [--repeat N]``
@@ -51,6 +53,7 @@ from exo_core import brake as core
 from exo_core.brake import BrakeConfig, EventKind, FootSample, Inputs, Leg
 
 RELAY_NS = "/relay"
+TARGETS = ("brake", "relay")
 RELAY_THRESHOLD = 70.0  # N: the relay's level flip (between the loads the pattern sends: 10 N and 800 N)
 LOAD_ON, LOAD_OFF = 800.0, 10.0  # N: what the DDS pattern sends
 # (leg, load, changes a command): one stride of the DDS pattern, starting from double support
@@ -233,25 +236,28 @@ class Bench:
         return (all(p.get_subscription_count() >= 1 for p in self.pubs.values())
                 and all(s.get_publisher_count() >= 1 for s in self.subs))
 
-    def run_block(self, target: str, n_events: int, rate: float, index: int) -> int:
-        """Publish until ``n_events`` command-changing messages went out; returns the next pattern index."""
+    def run_block(self, targets: Sequence[str], n_events: int, rate: float, index: dict[str, int]) -> None:
+        """Publish to each of ``targets`` at ``rate``, each its own pattern (``index``: where it is), the
+        targets' messages evenly staggered within each period, until ``n_events`` command-changing
+        messages went out to each."""
+        assert len({index[t] % len(PATTERN) for t in targets}) == 1, index  # counted on one pattern
         period_ns = round(1e9 / rate)
         due = time.monotonic_ns() + period_ns
         events = 0
         while events < n_events:
-            leg, load, changes = PATTERN[index % len(PATTERN)]
-            index += 1
-            wait = due - time.monotonic_ns()
-            if wait > 0:
-                time.sleep(wait / 1e9)
+            for k, target in enumerate(targets):
+                leg, load, changes = PATTERN[index[target] % len(PATTERN)]
+                index[target] += 1
+                wait = due + k * period_ns // len(targets) - time.monotonic_ns()
+                if wait > 0:
+                    time.sleep(wait / 1e9)
+                msg = self.bi.wrench_msg(load, time.time_ns(), f"{leg.value}_foot")
+                if changes:
+                    self.pending[target, leg, load >= RELAY_THRESHOLD] = time.monotonic_ns()
+                self.pubs[target, leg].publish(msg)
+            events += changes  # the same pattern position for every target
             due += period_ns
-            msg = self.bi.wrench_msg(load, time.time_ns(), f"{leg.value}_foot")
-            if changes:
-                events += 1
-                self.pending[target, leg, load >= RELAY_THRESHOLD] = time.monotonic_ns()
-            self.pubs[target, leg].publish(msg)
         time.sleep(0.02)  # the last answers
-        return index
 
     def close(self) -> None:
         import rclpy
@@ -357,18 +363,18 @@ def bench_dds(events: int, rate: float, block: int) -> tuple[float, float]:
         took = wait_for(bench.matched, MATCH_TIMEOUT, "matching of all 8 endpoints", children)
         print(f"  matched in {took:.2f} s; brake node {' '.join(a for a in params if a != '-p')}")
         index = {"brake": 0, "relay": 0}  # each target walks its own pattern
-        for target in ("brake", "relay"):  # warm-up: the brake node leaves its start-up fail-safe here
-            index[target] = bench.run_block(target, 100, rate, index[target])
+        bench.run_block(TARGETS, 100, rate, index)  # warm-up: the brake node leaves its start-up fail-safe
         t_measure = len(bench.phases)
         bench.record = True
         t0 = time.monotonic()
         sent = {"brake": 0, "relay": 0}
         while min(sent.values()) < events:
-            for target in ("brake", "relay"):
-                n = min(block, events - sent[target])
+            for group in ([TARGETS] if block == 0 else [[target] for target in TARGETS]):
+                n = events - sent[group[0]] if block == 0 else min(block, events - sent[group[0]])
                 if n:
-                    index[target] = bench.run_block(target, n, rate, index[target])
-                    sent[target] += n
+                    bench.run_block(group, n, rate, index)
+                    for target in group:
+                        sent[target] += n
         elapsed = time.monotonic() - t0
         bench.record = False
         safe = bench.phases[t_measure:].count(core.Phase.SAFE.value)
@@ -379,7 +385,8 @@ def bench_dds(events: int, rate: float, block: int) -> tuple[float, float]:
         codes = {c.label: c.stop() for c in children}  # children first, then this process's node
         bench.close()
     brake, relay = bench.latency["brake"], bench.latency["relay"]
-    print(f"  {sum(sent.values())} command-changing messages at {rate:g} Hz in alternating blocks of {block} "
+    how = "interleaved message by message" if block == 0 else f"in alternating blocks of {block}"
+    print(f"  {sum(sent.values())} command-changing messages at {rate:g} Hz per target {how} "
           f"({elapsed:.1f} s, {len(PATTERN)} messages per 4 changes); answered: brake "
           f"{len(brake)}/{sent['brake']}, relay {len(relay)}/{sent['relay']}; fail-safe entries in the run: "
           f"{safe}; exit codes {codes}")
@@ -427,7 +434,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--events", type=int, default=2000, help="command changes measured per target")
     ap.add_argument("--rate", type=float, default=200.0, help="contact messages per second")
-    ap.add_argument("--block", type=int, default=50, help="events per block (targets alternate)")
+    ap.add_argument("--block", type=int, default=0,
+                    help="events per block (targets alternate); 0: interleaved message by message")
     ap.add_argument("--repeat", type=int, default=1, help="DDS runs, each with fresh processes")
     ap.add_argument("--core-seconds", type=float, default=120.0, help="walking time of the core stream")
     ap.add_argument("--domain", type=int, help="ROS_DOMAIN_ID (default: a free one of 100-200)")

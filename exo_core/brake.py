@@ -84,9 +84,16 @@ from .errors import ParameterError
 
 EPS = 1e-9  # s: tolerance of time comparisons (sample times are sums of float periods)
 
+# The enums below hash by identity (``__hash__ = object.__hash__``): Enum's own ``__hash__`` is a Python
+# function (``hash(self._name_)``) and step() looks members up in dicts and sets ~15 times per message
+# (measured: 12.0 -> 10.3 us median per command-changing step). Members are singletons compared by
+# identity, so every dict and set behaves the same; only the (never relied on) set iteration order differs.
+
 
 class Leg(Enum):
     """A leg (and its foot, knee and brake)."""
+
+    __hash__ = object.__hash__
 
     LEFT = "left"
     RIGHT = "right"
@@ -100,12 +107,16 @@ class Leg(Enum):
 class Brake(Enum):
     """Command to one knee brake."""
 
+    __hash__ = object.__hash__
+
     LOCKED = "locked"
     UNLOCKED = "unlocked"
 
 
 class Phase(Enum):
     """State of the state machine, published by the node as its value string."""
+
+    __hash__ = object.__hash__
 
     SAFE = "safe"  # fail-safe: both locked, waiting for a consistent contact pattern
     DOUBLE_SUPPORT = "double_support"  # both feet loaded, both locked
@@ -125,6 +136,8 @@ _STANCE_PHASE = {Leg.LEFT: Phase.LEFT_STANCE, Leg.RIGHT: Phase.RIGHT_STANCE}
 class Fault(Enum):
     """Why the logic is in the fail-safe state."""
 
+    __hash__ = object.__hash__
+
     STALE = "stale"  # no valid sample of a foot for longer than stale_timeout
     NON_FINITE = "non_finite"  # NaN/inf load, stamp or clock
     OUT_OF_RANGE = "out_of_range"  # load outside [load_min, load_max]
@@ -137,6 +150,8 @@ class Fault(Enum):
 class Level(Enum):
     """Raw level of one valid sample against the hysteresis thresholds."""
 
+    __hash__ = object.__hash__
+
     LOADED = "loaded"  # load >= load_on, or contact true
     BAND = "band"  # load_off <= load < load_on
     UNLOADED = "unloaded"  # load < load_off, or contact false
@@ -144,6 +159,8 @@ class Level(Enum):
 
 class EventKind(Enum):
     """What an :class:`Event` reports."""
+
+    __hash__ = object.__hash__
 
     TOUCHDOWN = "touchdown"  # swing foot accepted as a stance foot
     LIFTOFF = "liftoff"  # a stance foot left the ground in double support: it is the swing foot now
@@ -418,14 +435,13 @@ class _Step:
     def sample(self, s: FootSample) -> None:
         """Validate one sample, update its foot's filter, then the phase."""
         leg, stamp, c = s.leg, s.stamp, self.c
-        side = leg.value
         fs = self.feet[leg]
         if not math.isfinite(stamp):
-            self.reject(leg, Fault.NON_FINITE, f"{side} foot: sample stamp is {stamp!r}.", None)
+            self.reject(leg, Fault.NON_FINITE, f"{leg.value} foot: sample stamp is {stamp!r}.", None)
             return
         if fs.last_stamp is not None and stamp < fs.last_stamp:
-            self.reject(leg, Fault.TIME_BACKWARDS, f"{side} foot: sample stamp {stamp:.6f} s is older than "
-                        f"the previous one ({fs.last_stamp:.6f} s).", stamp)
+            self.reject(leg, Fault.TIME_BACKWARDS, f"{leg.value} foot: sample stamp {stamp:.6f} s is older "
+                        f"than the previous one ({fs.last_stamp:.6f} s).", stamp)
             return
         load = s.load
         if load is None:
@@ -434,10 +450,10 @@ class _Step:
         else:
             value = load
             if not math.isfinite(load):
-                self.reject(leg, Fault.NON_FINITE, f"{side} foot: load is {load!r}.", stamp)
+                self.reject(leg, Fault.NON_FINITE, f"{leg.value} foot: load is {load!r}.", stamp)
                 return
             if not c.load_min <= load <= c.load_max:
-                self.reject(leg, Fault.OUT_OF_RANGE, f"{side} foot: load {load:g} N is outside the "
+                self.reject(leg, Fault.OUT_OF_RANGE, f"{leg.value} foot: load {load:g} N is outside the "
                             f"plausible range [{c.load_min:g}, {c.load_max:g}] N.", stamp)
                 return
             level = (Level.LOADED if load >= c.load_on else Level.UNLOADED if load < c.load_off

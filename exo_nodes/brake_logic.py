@@ -2,6 +2,14 @@
 
 Every contact message is one core ``step``; a timer at ``stale_timeout / 2`` ticks the staleness check.
 Commands go out latched on change, every core event on ``/diagnostics``, and a summary once a second.
+
+Hot path (contact message -> brake command, bench/bench_brake.py): the brake commands are published
+first, straight from the callback; the phase and the step's /diagnostics events are *reported*
+:data:`REPORT_DELAY` later (a one-shot steady-clock timer; in order, one events array per step stamped with
+the step's clock time), so that building and sending them never competes for the CPU with the brake
+command on its way to the driver. Transitions, the summary and the exit flush the pending reports at
+once (before their own output). Measured: the node's work after the brake publish (phase + events
+~35 us warm, ~200 us between messages on this 2-core machine) no longer shows in the latency.
 Outside ``active`` the commanded state is both knees locked (phase ``safe``), published as such on every
 transition out of ``active`` and on the way down (SIGINT/SIGTERM: ``on_exit``; plain publishers, which
 work in every lifecycle state). Activation starts the logic afresh (``initial_state``: a restart fault).
@@ -15,18 +23,31 @@ from functools import partial
 
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import WrenchStamped
+from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 from std_msgs.msg import Bool, String
 
 from exo_core import brake as core
-from exo_core.brake import BrakeConfig, Commands, FootSample, Inputs, Leg, validate_config
+from exo_core.brake import (
+    Brake,
+    BrakeConfig,
+    BrakeState,
+    Commands,
+    Event,
+    FootSample,
+    Inputs,
+    Leg,
+    Phase,
+    validate_config,
+)
 from exo_core.errors import ParameterError
 from exo_nodes import brake_interface as bi
 from exo_nodes._lifecycle import ExecutorKind, ExoLifecycleNode, run_node
 from exo_nodes.parameters import config_from_node, declare_config
 
 SUMMARY_PERIOD = 1.0  # s: the /diagnostics summary
+REPORT_DELAY = 0.001  # s (steady clock): phase and events go out this long after the brake commands
 # EventsExecutor: contact -> brake command p99 within the bare relay's (bench/bench_brake.py); the default
 # SingleThreadedExecutor rebuilds a wait set over all ~25 entities of the node at every message.
 EXECUTOR: ExecutorKind = "events"
@@ -41,11 +62,17 @@ class BrakeLogic(ExoLifecycleNode):
         self.phase = self.create_publisher(String, bi.PHASE_TOPIC, bi.LATCHED_QOS)
         self.diagnostics = self.create_publisher(DiagnosticArray, bi.DIAGNOSTICS_TOPIC, bi.DIAGNOSTICS_QOS)
         self.config, self.base = BrakeConfig(), bi.TimeBase(0)
-        self.state: core.BrakeState | None = None  # the core's state while active, else None
+        self.state: BrakeState | None = None  # the core's state while active, else None
         self.sent: Commands | None = None
         self.inputs: list = []
         self.ticker = None
         self.max_tick_gap = 0.0
+        self.brake_msgs = {b: bi.brake_msg(b) for b in Brake}  # published as they are (never modified)
+        self.clock_handle = self.get_clock().handle  # see clock_ns
+        # reports due (phase changes, one step's events with its clock time and state), oldest first
+        self.pending: list[Phase | tuple[int, tuple[Event, ...], BrakeState]] = []
+        self.reporter = self.create_timer(REPORT_DELAY, self.report, autostart=False,
+                                          clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.create_timer(SUMMARY_PERIOD, self.publish_summary)
         self.publish_commands(core.SAFE_COMMANDS)
 
@@ -63,11 +90,12 @@ class BrakeLogic(ExoLifecycleNode):
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
-        self.base = bi.TimeBase(self.get_clock().now().nanoseconds)
+        self.base = bi.TimeBase(self.clock_ns())
         self.state = core.initial_state(0.0)
         self.last_tick = self.max_tick_gap = 0.0  # s: the executor's worst delay shows here
         self.ticker = self.create_timer(self.config.stale_timeout / 2, self.on_tick)
-        self.apply(Inputs(self.now()))
+        self.apply(self.clock_ns())
+        self.report()
         return super().on_activate(state)
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -87,41 +115,63 @@ class BrakeLogic(ExoLifecycleNode):
         self.stop_logic(force=True)
         self.publish_summary(f"stopping ({reason})")
 
-    def now(self) -> float:
-        return self.base.seconds(self.get_clock().now().nanoseconds)
+    def clock_ns(self) -> int:
+        """The node clock (ROS time: simulated with ``use_sim_time``) in ns. Read through the clock's handle:
+        ``Clock.now()`` builds a ``Time`` around the same reading, which costs ~3 us warm and ~35 us more
+        with cold caches (measured), on every contact message before its brake command."""
+        ns: int = self.clock_handle.get_now().nanoseconds
+        return ns
 
     def on_wrench(self, leg: Leg, msg: WrenchStamped) -> None:
         if self.state is not None:
-            self.apply(Inputs(self.now(), (bi.wrench_sample(leg, msg, self.base),)))
+            self.apply(self.clock_ns(), (bi.wrench_sample(leg, msg, self.base),))
 
     def on_contact(self, leg: Leg, msg: Bool) -> None:
         if self.state is not None:
-            now = self.now()
-            self.apply(Inputs(now, (FootSample(leg, now, contact=msg.data),)))
+            ns = self.clock_ns()
+            self.apply(ns, (FootSample(leg, self.base.seconds(ns), contact=msg.data),))
 
     def on_tick(self) -> None:
         if self.state is not None:
-            now = self.now()
+            ns = self.clock_ns()
+            now = self.base.seconds(ns)
             self.max_tick_gap, self.last_tick = max(self.max_tick_gap, now - self.last_tick), now
-            self.apply(Inputs(now))
+            self.apply(ns)
 
-    def apply(self, inputs: Inputs) -> None:
+    def apply(self, ns: int, samples: tuple[FootSample, ...] = ()) -> None:
+        """One core step at clock time ``ns``: the brake commands now, phase and events reported later."""
         assert self.state is not None
-        self.state, commands, events = core.step(self.state, inputs, self.config)
-        self.publish_commands(commands)
+        self.state, commands, events = core.step(self.state, Inputs(self.base.seconds(ns), samples),
+                                                 self.config)
+        self.publish_commands(commands, report=False)
         if events:
-            stamp = self.get_clock().now().to_msg()
-            self.diagnostics.publish(bi.events_array(self.status_name, stamp, events, self.state))
+            self.pending.append((ns, events, self.state))
+        if self.pending and self.reporter.is_canceled():
+            self.reporter.reset()  # one shot: report() cancels it
 
-    def publish_commands(self, commands: Commands, force: bool = False) -> None:
-        """Publish what changed since the last call (everything when ``force``): brakes first, then phase."""
+    def publish_commands(self, commands: Commands, force: bool = False, report: bool = True) -> None:
+        """Publish what changed since the last call (everything when ``force``): brakes at once, then the
+        phase after the pending reports (``report``: now, else with them, by the report timer)."""
         old = None if force else self.sent
         for leg, pub in self.brakes.items():
             if old is None or commands.brake(leg) is not old.brake(leg):
-                pub.publish(bi.brake_msg(commands.brake(leg)))
+                pub.publish(self.brake_msgs[commands.brake(leg)])
         if old is None or commands.phase is not old.phase:
-            self.phase.publish(String(data=commands.phase.value))
+            self.pending.append(commands.phase)
         self.sent = commands
+        if report:
+            self.report()
+
+    def report(self) -> None:
+        """Publish the pending reports, oldest first: phase changes, and each step's events array."""
+        self.reporter.cancel()
+        pending, self.pending = self.pending, []
+        for item in pending:
+            if isinstance(item, Phase):
+                self.phase.publish(String(data=item.value))
+            else:
+                ns, events, state = item
+                self.diagnostics.publish(bi.events_array(self.status_name, bi.time_msg(ns), events, state))
 
     def stop_logic(self, force: bool = False) -> None:
         if self.ticker is not None:
@@ -136,6 +186,7 @@ class BrakeLogic(ExoLifecycleNode):
         self.inputs = []
 
     def publish_summary(self, lifecycle: str | None = None) -> None:
+        self.report()  # the events before the summary that follows them
         extra = {f"{bi.PUBLISHERS}{sub.topic_name}": str(sub.get_publisher_count()) for sub in self.inputs}
         extra[bi.MAX_TICK_GAP] = f"{self.max_tick_gap:.6f}"
         self.diagnostics.publish(bi.summary_array(self.status_name, self.get_clock().now().to_msg(),
