@@ -14,6 +14,7 @@ from _harness import DISCOVERY_TIMEOUT, Processes, stop, wait_for
 from diagnostic_msgs.msg import DiagnosticStatus
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState
+from rclpy.lifecycle import TransitionCallbackReturn
 
 from exo_core.brake import Brake, Leg, Phase
 from exo_core.scenario import load_scenario
@@ -175,3 +176,61 @@ def test_nan_load_is_a_fault_on_diagnostics(ros, processes: Processes) -> None:
             "leg": "left", "phase": "safe", "left": "locked", "right": "locked", "count.non_finite": "1"}
         client.wait_commands(LOCKED, LOCKED, Phase.DOUBLE_SUPPORT)  # recovers on the valid samples
     assert stop(proc).clean
+
+
+def test_brake_commands_go_out_first_phase_and_events_reported_after_in_order(
+        ros_domain: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    """In-process, not spun (the report timer never fires by itself): what each step publishes at once and
+    what it leaves to the report, and that a transition flushes the pending reports in order."""
+    import rclpy
+    import rclpy.node
+
+    from exo_nodes.brake_logic import BrakeLogic
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    monkeypatch.setattr(rclpy.node, "get_default_context", lambda: context)  # BrakeLogic() takes none
+    node = BrakeLogic()
+    try:
+        sent: list[tuple[str, object]] = []
+        for leg, pub in node.brakes.items():
+            monkeypatch.setattr(pub, "publish", lambda m, leg=leg: sent.append((leg.value, m.data)))
+        monkeypatch.setattr(node.phase, "publish", lambda m: sent.append(("phase", m.data)))
+        monkeypatch.setattr(node.diagnostics, "publish", lambda m: sent.append(("diagnostics", (
+            bi.stamp_ns(m.header.stamp), [bi.status_values(s).get("kind") for s in m.status]))))
+        node.set_parameters([rclpy.parameter.Parameter(k, value=0.0)
+                             for k in ("debounce", "min_swing_time", "recovery_time")])
+        for step in (node.trigger_configure, node.trigger_activate):
+            assert step() == TransitionCallbackReturn.SUCCESS
+        t0 = node.base.origin_ns
+        clock = iter(range(t0 + 5_000_000, t0 + 100_000_000, 5_000_000))  # the node clock, 5 ms a step
+        monkeypatch.setattr(node, "clock_ns", lambda: next(clock))
+
+        def wrench(leg: Leg, load: float) -> list[tuple[str, object]]:
+            n = len(sent)
+            node.on_wrench(leg, bi.wrench_msg(load, node.clock_ns(), "foot"))  # stamped 5 ms before receipt
+            return sent[n:]
+
+        assert wrench(Leg.LEFT, 800.0) == []
+        assert wrench(Leg.RIGHT, 800.0) == []  # recovered: double support (a phase change, pending)
+        assert [p for p in node.pending if isinstance(p, Phase)] == [Phase.DOUBLE_SUPPORT]
+        assert not node.reporter.is_canceled()  # the one-shot report is due
+        node.report()
+        assert sent[-2:] == [("phase", "double_support"), ("diagnostics", (t0 + 20_000_000, ["recovered"]))]
+        assert node.reporter.is_canceled() and node.pending == []
+        # left foot off: the left knee is unlocked at once, the phase and the events only with the report
+        assert wrench(Leg.LEFT, 10.0) == [("left", False)]
+        n = len(sent)
+        node.report()
+        assert sent[n:] == [("phase", "right_stance"),
+                            ("diagnostics", (t0 + 30_000_000, ["liftoff", "unlock"]))]
+        # left foot on again, then a deactivation before the report: the brakes of both at once, and the
+        # phase and events of the step before the fail-safe phase
+        assert wrench(Leg.LEFT, 800.0) == [("left", True)]
+        n = len(sent)
+        assert node.trigger_deactivate() == TransitionCallbackReturn.SUCCESS
+        assert sent[n:] == [("phase", "double_support"),
+                            ("diagnostics", (t0 + 40_000_000, ["touchdown", "lock"])), ("phase", "safe")]
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
