@@ -53,7 +53,7 @@ I_r2y = 0; alone: I2^- = 0, I2^+ = 0 and V_1y = 0), elsewhere also an edge or a 
   and second-order local-optimality conditions it has verified (``DSResult.certified``) to
   machine precision, so the result is a continuous function of the state wherever the lowest
   basin does not change. (It replaced a zoom and an SLSQP polish that stopped short of kinked
-  minima: up to 1.06e-3 J above the minimum in ~1 of 13 solves of the plant's first step alone
+  minima: up to 1.06e-3 J above the minimum in 1-3 % of the solves of the plant's first step alone
   after a 1e-12 perturbation of the state.) Tests compare it with a much denser independent search.
 * Warm path (:func:`minimise_from`): for a state near the one of a previous global search (the
   plant's next step), each local minimum that search found is re-optimised exactly from where it
@@ -668,6 +668,11 @@ def _interior_point(Gp: Array, gp: Array) -> Array | None:
     return np.asarray(res.x[:d])
 
 
+def _minimum(prob: DoubleSupportProblem, p: Array, certified: bool, face: tuple[int, ...]) -> DSMinimum:
+    z = prob.z_of(p)
+    return DSMinimum(z, face, float(prob.energy(z)), certified)
+
+
 def _result(prob: DoubleSupportProblem, p: Array, z: Array, evals: int, path: DSPath,
             minima: list[tuple[Array, float, bool, tuple[int, ...]]],
             reference: tuple[Array, Array, Array] | None) -> DSResult:
@@ -697,5 +702,5 @@ def _result(prob: DoubleSupportProblem, p: Array, z: Array, evals: int, path: DS
                          friction_ratio(gpl[0], gpl[1])),
         free_params=np.asarray(p, float), z=np.asarray(z, float), evaluations=evals, path=path,
         certified=bool(minima and minima[0][2] and np.array_equal(minima[0][0], p)),
-        minima=tuple(DSMinimum(prob.z_of(q), face, w, cert) for q, w, cert, face in minima),
+        minima=tuple(_minimum(prob, q, cert, face) for q, _, cert, face in minima),
         reference=reference, key=_key(prob))
