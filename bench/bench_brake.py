@@ -8,12 +8,14 @@
    the same contact topic names with ``CONTACT_QOS`` and publishes a ``std_msgs/Bool`` on
    ``LATCHED_QOS`` whenever a foot's load level flips, i.e. on every message that changes a brake command
    here). Like with like: the relay is a plain ``rclpy.node.Node`` run by the same ``run_node`` with the
-   same executor as the brake node (``exo_nodes.brake_logic.EXECUTOR``: spin thread, signal handling), and
-   this process, the one measuring client of both, spins the same executor kind. This process publishes
-   ``WrenchStamped`` loads at ``--rate`` Hz in a fast alternating walking pattern (per stride: left off,
-   right loaded, left on, right off, left loaded, right on; 4 of 6 messages change a command with
-   ``debounce`` 0, ``min_swing_time`` 0) and measures, for each message that changes a command, publish
-   (``time.monotonic_ns`` just before ``publish``) -> reception of the brake command in this process.
+   same executor as the brake node (``exo_nodes.brake_logic.EXECUTOR``: spin thread, signal handling),
+   and this process, the one measuring client of both, spins the same executor kind (``--client
+   single``: a SingleThreadedExecutor instead, whose own overhead, added to both, flatters the ratio).
+   This process publishes ``WrenchStamped`` loads at ``--rate`` Hz in a fast alternating walking
+   pattern (per stride: left off, right loaded, left on, right off, left loaded, right on; 4 of 6
+   messages change a command with ``debounce`` 0, ``min_swing_time`` 0) and measures, for each message
+   that changes a command, publish (``time.monotonic_ns`` just before ``publish``) -> reception of the
+   brake command in this process.
    Brake node and relay are measured in the same run, interleaved message by message (default
    ``--block 0``: each target gets ``--rate`` messages per second, the relay's half a period after the
    brake node's, so that both see the same load on a shared machine; alternating blocks of 50 events gave
@@ -186,14 +188,13 @@ class Child:
 class Bench:
     """This process's end: the contact publishers of both targets and the brake-command subscriptions."""
 
-    def __init__(self) -> None:
+    def __init__(self, client: str) -> None:
         import rclpy
         from geometry_msgs.msg import WrenchStamped
         from std_msgs.msg import Bool, String
 
         from exo_nodes import brake_interface as bi
         from exo_nodes._lifecycle import make_executor, spin
-        from exo_nodes.brake_logic import EXECUTOR
 
         self.bi = bi
         rclpy.init()
@@ -215,9 +216,10 @@ class Bench:
                                       bi.LATCHED_QOS)
         self.stop = threading.Event()
         self.error: BaseException | None = None
-        self.executor = make_executor(EXECUTOR)  # the brake node's executor kind, spun as run_node does
+        kind: Any = client  # spun as run_node spins it
+        self.executor = make_executor(kind)
         self.executor.add_node(self.node)
-        self.thread = threading.Thread(target=self.spin, args=(spin, EXECUTOR), name="spin", daemon=True)
+        self.thread = threading.Thread(target=self.spin, args=(spin, kind), name="spin", daemon=True)
         self.thread.start()
 
     def spin(self, spin: Callable[..., None], kind: str) -> None:
@@ -310,9 +312,10 @@ def check_pattern() -> None:
 
 
 def bench_callback(n: int = 4000) -> None:
-    """The brake node's Python work per command-changing message of the DDS pattern, without DDS: the
-    wrench -> sample conversion, ``step``, the brake message (published first), then the phase message
-    and the /diagnostics events array (built after the brake command went out)."""
+    """The brake node's Python work per command-changing message of the DDS pattern, without DDS and
+    warm (in the node, between messages 5 ms apart, the same work measured 2-4x longer): the wrench ->
+    sample conversion and ``step`` before the brake publish, then the phase message and the /diagnostics
+    events array, which the node builds and sends ``REPORT_DELAY`` (1 ms) later."""
     from builtin_interfaces.msg import Time
     from std_msgs.msg import String
 
@@ -332,7 +335,7 @@ def bench_callback(n: int = 4000) -> None:
         t0 = clock()
         state, commands, events = core.step(state, Inputs(t_ns * 1e-9, (bi.wrench_sample(leg, msg, base),)),
                                             config)
-        bi.brake_msg(commands.brake(leg))
+        commands.brake(leg)  # the node publishes one of two prebuilt messages
         t1 = clock()
         String(data=commands.phase.value)
         bi.events_array("brake_logic", Time(), events, state)
@@ -342,20 +345,20 @@ def bench_callback(n: int = 4000) -> None:
             after.append(t2 - t1)
     b50, b99, a50, a99 = (percentile(v, q) / 1e3 for v in (before, after) for q in (50, 99))
     print(f"  brake node's Python work per change, no DDS (same pattern): up to the brake publish median "
-          f"{b50:.0f} us (p99 {b99:.0f}); after it (phase + diagnostics events) median {a50:.0f} us "
-          f"(p99 {a99:.0f})")
+          f"{b50:.0f} us (p99 {b99:.0f}); reported 1 ms later (phase + diagnostics events) median "
+          f"{a50:.0f} us (p99 {a99:.0f})")
 
 
 def load_text() -> str:
     return " ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
-def bench_dds(events: int, rate: float, block: int) -> tuple[float, float]:
+def bench_dds(events: int, rate: float, block: int, client: str) -> tuple[float, float]:
     """One run (fresh processes): prints the figures; returns the p99 and p50 ratios brake/relay."""
     log_dir = Path(tempfile.mkdtemp(prefix="bench-brake-"))
     params = [a for k, v in NODE_PARAMS.items() for a in ("-p", f"{k}:={v}")]
     children: list[Child] = []
-    bench = Bench()
+    bench = Bench(client)
     try:
         children.append(Child("brake_logic", [sys.executable, "-m", "exo_nodes.brake_logic", "--ros-args",
                                               *params], log_dir))
@@ -437,6 +440,8 @@ def main() -> None:
     ap.add_argument("--block", type=int, default=0,
                     help="events per block (targets alternate); 0: interleaved message by message")
     ap.add_argument("--repeat", type=int, default=1, help="DDS runs, each with fresh processes")
+    ap.add_argument("--client", choices=("events", "single"), default=None,
+                    help="this process's executor (default: the brake node's, brake_logic.EXECUTOR)")
     ap.add_argument("--core-seconds", type=float, default=120.0, help="walking time of the core stream")
     ap.add_argument("--domain", type=int, help="ROS_DOMAIN_ID (default: a free one of 100-200)")
     ap.add_argument("--relay", action="store_true", help=argparse.SUPPRESS)
@@ -447,10 +452,13 @@ def main() -> None:
     print(f"load average before: {load_text()} ({os.cpu_count()} cores); ROS_DOMAIN_ID {domain}")
     bench_core(args.core_seconds)
     check_pattern()
+    from exo_nodes.brake_logic import EXECUTOR
+    client = args.client or EXECUTOR
+    print(f"brake node and relay: executor {EXECUTOR!r}; this process (the client): {client!r}")
     ratios = []
     for i in range(args.repeat):
         print(f"DDS run {i + 1}/{args.repeat}: load average before {load_text()}")
-        ratios.append(bench_dds(args.events, args.rate, args.block))
+        ratios.append(bench_dds(args.events, args.rate, args.block, client))
         print(f"  load average after {load_text()}")
     if args.repeat > 1:
         p99s = sorted(r for r, _ in ratios)
