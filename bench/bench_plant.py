@@ -9,7 +9,10 @@ definition (``compiled=False``, the baseline), interleaved, ``--repeat`` times; 
 ratio. Then where the compiled walk's wall time goes (one more, instrumented run of each): the reset
 maps (``Plant.impact`` and ``Plant._push_off``: the re-planned step and the double-support
 minimisation, once or twice per step), the brake state machine (``brake.step``), and the rest (the flow
-and the loop's Python), with the real-time factor the walk would have without the reset maps.
+and the loop's Python), with the real-time factor the walk would have without the reset maps; and how
+the reset maps were solved: double supports by the warm path (``DSPath.WARM``: the previous step's
+local minima re-optimised) or the global search, re-plans by Newton-chord (and their integrations) or
+multiple shooting.
 Then the recorder's throughput: :class:`exo_core.bag.BagWriter` (4 KiB flushed chunks, the recorder's
 setting) against a bare ``mcap`` writer with its default 1 MiB chunks, writing the same serialized
 JointState messages in the same run.
@@ -33,7 +36,8 @@ from exo_core import fastds, fastflow, fastplant
 from exo_core import plant as plant_module
 from exo_core.bag import BagWriter, serialize
 from exo_core.closed_loop import LoopConfig, simulate
-from exo_core.gait import GaitResult, GaitSolver, GaitSpec
+from exo_core.double_support import DSPath, DSResult
+from exo_core.gait import BVPResult, GaitResult, GaitSolver, GaitSpec
 from exo_core.model import Case
 from exo_core.params import ModelParams
 from exo_core.plant import Plant, PlantConfig, PlantEventKind, other
@@ -61,9 +65,11 @@ def loop_walk(solver: GaitSolver, plan: GaitResult, steps: int, compiled: bool =
 
 
 @contextmanager
-def stopwatch(spent: dict[str, float], calls: dict[str, int]) -> Iterator[None]:
+def stopwatch(spent: dict[str, float], calls: dict[str, int],
+              results: dict[str, list[object]] | None = None) -> Iterator[None]:
     """Time the reset maps (and in them the re-planning and the double-support minimisation) and the
-    brake state machine (wrapped while inside)."""
+    brake state machine (wrapped while inside); ``results`` collects the re-plans' and double
+    supports' results."""
     saved = {"impact": Plant.impact, "_push_off": Plant._push_off, "step": bk.step,
              "replan": GaitSolver.replan_from, "ds": plant_module.solve_double_support}
 
@@ -71,7 +77,10 @@ def stopwatch(spent: dict[str, float], calls: dict[str, int]) -> Iterator[None]:
         def timed_call(*args, **kwargs):  # type: ignore[no-untyped-def]
             t0 = time.perf_counter()
             try:
-                return fn(*args, **kwargs)
+                out = fn(*args, **kwargs)
+                if results is not None and name in ("replan", "ds"):
+                    results.setdefault(name, []).append(out)
+                return out
             finally:
                 spent[name] = spent.get(name, 0.0) + time.perf_counter() - t0
                 calls[name] = calls.get(name, 0) + 1
@@ -150,7 +159,8 @@ def main() -> None:
                   f"{sim / t_n:6.2f} {t_n / t_c:6.1f}")
             spent: dict[str, float] = {}
             calls: dict[str, int] = {}
-            with stopwatch(spent, calls):
+            results: dict[str, list[object]] = {}
+            with stopwatch(spent, calls, results):
                 t0 = time.perf_counter()
                 walk(solver, plan, args.steps, True)
                 total = time.perf_counter() - t0
@@ -158,11 +168,16 @@ def main() -> None:
             rest = total - reset - brake
             ticks = calls.get("brake", 0)  # the loop's 1 ms ticks, the standing ones included
             per_tick = rest / (ticks or round(1000 * sim))
+            replans = [r for r in results.get("replan", []) if isinstance(r, BVPResult)]
+            chords = [r for r in replans if "chord" in r.message]
+            warm = sum(1 for r in results.get("ds", []) if isinstance(r, DSResult) and r.path is DSPath.WARM)
             notes.append(f"{case.value:6s} {label:34s}: of {total:.3f} s, reset maps {reset:.3f} s "
                          f"({1e3 * reset / args.steps:.1f} ms per step, {calls.get('reset', 0)} calls; in "
                          f"them re-planning {1e3 * spent.get('replan', 0.0) / args.steps:.1f} ms per step "
-                         f"({calls.get('replan', 0)} calls), double support "
-                         f"{1e3 * spent.get('ds', 0.0) / args.steps:.1f} ms ({calls.get('ds', 0)}))"
+                         f"({calls.get('replan', 0)} calls, {len(chords)} by Newton-chord with "
+                         f"{sum(r.iterations for r in chords)} integrations), double support "
+                         f"{1e3 * spent.get('ds', 0.0) / args.steps:.1f} ms "
+                         f"({calls.get('ds', 0)}, {warm} warm))"
                          + (f", brake.step {brake:.3f} s ({1e6 * brake / ticks:.1f} us per tick)"
                             if ticks else "")
                          + f", flow + loop {rest:.3f} s ({1e6 * per_tick:.1f} us per 1 ms tick): "

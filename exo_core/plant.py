@@ -343,6 +343,8 @@ class Plant:
         """Mark the knees whose engagement time has come as locked (the impulse that stops them is
         applied by :meth:`_hold_locked` before the next flow step, or is part of the impact)."""
         s = self._s
+        if not s.pending:
+            return
         for leg, when in sorted(s.pending.items(), key=lambda kv: kv[1]):
             if when <= s.t + 1e-12:
                 del s.pending[leg]
@@ -555,9 +557,10 @@ class Plant:
         check_first = True
         while True:
             t_stop = t_end
-            for when in s.pending.values():
-                if s.t < when < t_stop:
-                    t_stop = when
+            if s.pending:
+                for when in s.pending.values():
+                    if s.t < when < t_stop:
+                        t_stop = when
             awaiting = s.awaiting_release
             y[:5] = s.q
             y[5:10] = s.w
