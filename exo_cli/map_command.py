@@ -16,6 +16,7 @@ from typing import Any
 
 from exo_cli.study_commands import ProgressBar
 from exo_core.config import check
+from exo_core.design import DEFAULT_CLEARANCE_TOLERANCE
 from exo_core.errors import ExoError
 from exo_core.gait import SolverOptions
 from exo_core.maps import (
@@ -95,9 +96,11 @@ def add_map_parser(sub: Any) -> None:
                    help="flat (the paper's model) or pointed (no feet, no ankle torques); default: the model "
                         "file's, else flat")
     p.add_argument("--friction", type=float, metavar="MU", help="friction coefficient (default: no cones)")
-    p.add_argument("--clearance-tolerance", type=float, metavar="M", default=0.0,
-                   help="swing-foot penetration still called admissible, m (default 0: the strict §3.3 "
-                        "check; the paper's gait dips 1-2 mm below the ground just before touchdown)")
+    p.add_argument("--clearance-tolerance", type=float, metavar="M", default=DEFAULT_CLEARANCE_TOLERANCE,
+                   help=f"swing-foot dip below the ground still called admissible, m (default "
+                        f"{DEFAULT_CLEARANCE_TOLERANCE:g}, the plant's scuff depth, as exo breakeven / "
+                        "optimal-gait; 0: the strict §3.3 check, which every gait of the model fails by "
+                        "1-2 mm just before touchdown)")
     p.add_argument("--workers", type=int, metavar="N", help="local worker processes (default: CPU count)")
     p.add_argument("--dask", metavar="ADDR",
                    help="run on the Dask cluster with this scheduler address (tcp://HOST:PORT); its workers "

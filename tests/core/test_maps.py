@@ -149,10 +149,10 @@ def test_a_model_option_is_carried_through_to_every_point() -> None:
 
 def test_infeasible_points_are_marked_with_their_reason(tmp_path: Path, capsys: pytest.CaptureFixture[str]
                                                        ) -> None:
-    # with the exoskeleton at L = 0.40 m the double support has no interior optimum (README); every
-    # solved point fails the strict swing-foot clearance check by 1-2 mm (README finding)
+    # with the exoskeleton at L = 0.40 m the double support has no interior optimum (README); under the
+    # strict clearance check (0) every solved point fails by 1-2 mm (README finding)
     rc = main(["map", "--x", "L=0.40:0.50:3", "--y", "T=0.45", "--case", "exo", "--out", str(tmp_path),
-               "--workers", "1", "--no-progress"])
+               "--workers", "1", "--no-progress", "--clearance-tolerance", "0"])
     assert rc == 0
     out = capsys.readouterr().out
     assert "1 ds_failed" in out and "2 inadmissible" in out
@@ -178,10 +178,9 @@ def test_infeasible_points_are_marked_with_their_reason(tmp_path: Path, capsys: 
     assert grey.sum() > 2000
     assert sorted(p.name for p in tmp_path.glob("*.png")) == [
         "map_W.png", "map_W_ds.png", "map_W_ss.png", "map_cot.png", "map_cot_per_kg.png"]
-    # a tolerance of 3 mm on the clearance makes the solved points admissible
+    # the default tolerance of 3 mm on the clearance (as exo breakeven / optimal-gait) makes them admissible
     rc = main(["map", "--x", "L=0.40:0.50:3", "--y", "T=0.45", "--case", "exo",
-               "--out", str(tmp_path / "tol"), "--workers", "1", "--no-progress", "--clearance-tolerance",
-               "0.003", "--no-plots"])
+               "--out", str(tmp_path / "tol"), "--workers", "1", "--no-progress", "--no-plots"])
     assert rc == 0
     doc = json.loads((tmp_path / "tol" / "map.json").read_text(encoding="utf-8"))
     assert doc["grids"]["exo"]["status"] == [["ds_failed", "ok", "ok"]]
