@@ -1,4 +1,5 @@
-"""Compiled kernels of the double-support minimisation (numba): energy, its gradient, the bounds.
+"""Compiled kernels of the double-support minimisation (numba): energy, its gradient, the bounds,
+and the exact local minimiser (:func:`local_min`).
 
 The double-support unknowns are ``z = z0 + N p`` with ``p`` the free parameters (dof,) of the
 linear system (21)-(29). Every human joint term of eq. (33)/(41) is ``joint_energy(I, b, a)`` of
@@ -7,7 +8,8 @@ three affine functions of ``p``: the impulse ``I = cI + BI p``, the joint rate b
 :class:`exo_core.double_support.DoubleSupportProblem` builds those maps (``affine_terms``); a test
 checks these kernels against its NumPy ``energy`` and against finite differences.
 
-Why compiled: the minimiser evaluates ~10^4 grid points and a local polish per double support;
+Why compiled: the global search evaluates ~10^4 grid points per double support, and the local
+minimiser's active-set iterations are scalar loops over a few hyperplanes (7-30 us per descent);
 in NumPy a single-point evaluation costs ~40 us of interpreter overhead for ~0.3 us of arithmetic.
 """
 
