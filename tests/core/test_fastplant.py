@@ -155,10 +155,9 @@ def test_a_fall_agrees() -> None:
 def test_the_closed_loop_agrees(case: Case) -> None:
     """The brake state machine in the loop at 1 kHz: same events, per-step energies to 1e-8.
 
-    Finding (alone): the first step's W_ds differs by 2e-6 relative although the pre-impact states
-    agree to 1e-12: the double-support minimiser (grid, zoom, SLSQP polish) is not continuous in its
-    input at that level (1e-12 perturbations of the compiled plant's pre-impact rates give the other,
-    1.06e-3 J higher, local result in about 1 of 40 solves). Its inputs are compared instead.
+    (The double support's W_ds is very sensitive to the pre-impact rates, up to ~4e4 J per rad/s at the
+    paper's point, so this needs the two flows to agree to ~1e-12; the former 2e-6 gap for the biped
+    alone was the old minimiser stopping at a kink, see tests/core/test_ds_warm.py.)
     """
     solver, plan = planned(case)
     brakes = bk.BrakeConfig(debounce=0.002)
@@ -172,10 +171,7 @@ def test_the_closed_loop_agrees(case: Case) -> None:
         assert a.W_ss == pytest.approx(b.W_ss, rel=1e-8)
         assert a.applied is not None and b.applied is not None
         np.testing.assert_allclose(a.applied.rates[0], b.applied.rates[0], rtol=0, atol=1e-9)
-        if case is Case.EXO:
-            assert a.W_ds == pytest.approx(b.W_ds, rel=1e-8)
-        else:
-            assert a.W_ds == pytest.approx(b.W_ds, rel=1e-5)
+        assert a.W_ds == pytest.approx(b.W_ds, rel=1e-8)
 
 
 def test_brake_and_ankle_torques_along_the_plan_are_the_gait_solvers() -> None:
