@@ -48,11 +48,13 @@ about the EventsExecutor of rclpy 7.1.6 (the Jazzy wheel here):
   with a timeout) until the stop event is set or the context is shut down.
 * It dispatches each ready entity directly from the middleware's callback instead of rebuilding a wait
   set over all of the node's entities at every wake-up (lifecycle and parameter services, timers, event
-  handlers, subscriptions: ~25 for the brake node). Measured: contact -> brake command p50 ~0.1-0.3 ms
-  lower than with ``SingleThreadedExecutor`` (bench/bench_brake.py).
+  handlers, subscriptions: ~25 for the brake node). Measured: contact -> brake command p50 ~0.1 ms lower
+  than with ``SingleThreadedExecutor``, and a shorter tail (bench/bench_brake.py, bench/README.md).
 * Python's SIGINT/SIGTERM handlers (installed by run_node) still run and the context stays valid, so the
-  final fail-safe message goes out as with the default executor. It rejects nodes with guard conditions
-  (``RuntimeError: Guard conditions not supported``); none of the suite's nodes create one.
+  final fail-safe message goes out as with the default executor.
+* It rejects nodes with guard conditions (``RuntimeError: Guard conditions not supported``), and a
+  subscription callback that takes the message info (``(msg, info)``) ends the spin with ``SystemError:
+  null argument to internal routine`` at the first message (both measured); the brake node uses neither.
 
 ``autostart`` (bool parameter, default false, read-only): configure and activate right after start, as
 ``ros2 lifecycle set NODE configure`` then ``activate`` would; otherwise the node waits, unconfigured,

@@ -48,8 +48,9 @@ from exo_nodes.parameters import config_from_node, declare_config
 
 SUMMARY_PERIOD = 1.0  # s: the /diagnostics summary
 REPORT_DELAY = 0.001  # s (steady clock): phase and events go out this long after the brake commands
-# EventsExecutor: contact -> brake command p99 within the bare relay's (bench/bench_brake.py); the default
-# SingleThreadedExecutor rebuilds a wait set over all ~25 entities of the node at every message.
+# EventsExecutor: each message dispatched directly; the default SingleThreadedExecutor rebuilds a wait set
+# over all ~25 entities of the node at every message (contact -> brake command ~0.1 ms more at p50, and a
+# longer tail: bench/bench_brake.py, bench/README.md).
 EXECUTOR: ExecutorKind = "events"
 
 
