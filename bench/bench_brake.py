@@ -353,8 +353,10 @@ def load_text() -> str:
     return " ".join(f"{x:.2f}" for x in os.getloadavg())
 
 
-def bench_dds(events: int, rate: float, block: int, client: str) -> tuple[float, float]:
-    """One run (fresh processes): prints the figures; returns the p99 and p50 ratios brake/relay."""
+def bench_dds(events: int, rate: float, block: int, client: str
+              ) -> tuple[float, float, list[float], list[float]]:
+    """One run (fresh processes): prints the figures; returns the p99 and p50 ratios brake/relay and the
+    latencies (brake, relay)."""
     log_dir = Path(tempfile.mkdtemp(prefix="bench-brake-"))
     params = [a for k, v in NODE_PARAMS.items() for a in ("-p", f"{k}:={v}")]
     children: list[Child] = []
@@ -401,7 +403,7 @@ def bench_dds(events: int, rate: float, block: int, client: str) -> tuple[float,
     ratio50 = percentile(brake, 50) / percentile(relay, 50)
     print(f"  p99 ratio brake/relay {ratio:.2f} (target <= 1.25: {'met' if ratio <= 1.25 else 'NOT met'}); "
           f"p50 ratio {ratio50:.2f}")
-    return ratio, ratio50
+    return ratio, ratio50, list(brake), list(relay)
 
 
 # ------------------------------------------------------------------------------------------ main
@@ -455,16 +457,25 @@ def main() -> None:
     from exo_nodes.brake_logic import EXECUTOR
     client = args.client or EXECUTOR
     print(f"brake node and relay: executor {EXECUTOR!r}; this process (the client): {client!r}")
-    ratios = []
+    ratios, pooled_brake, pooled_relay = [], [], []
     for i in range(args.repeat):
         print(f"DDS run {i + 1}/{args.repeat}: load average before {load_text()}")
-        ratios.append(bench_dds(args.events, args.rate, args.block, client))
+        r99, r50, brake, relay = bench_dds(args.events, args.rate, args.block, client)
+        ratios.append((r99, r50))
+        pooled_brake += brake
+        pooled_relay += relay
         print(f"  load average after {load_text()}")
     if args.repeat > 1:
         p99s = sorted(r for r, _ in ratios)
         print(f"p99 ratios of the {args.repeat} runs: {', '.join(f'{r:.2f}' for r, _ in ratios)} (median "
               f"{percentile(p99s, 50):.2f}; {sum(r <= 1.25 for r in p99s)} of {args.repeat} within 1.25); "
               f"p50 ratios: {', '.join(f'{r:.2f}' for _, r in ratios)}")
+        # one p99 over every event of every run (a run's p99 rests on its ~20 slowest events of 2000)
+        ratio = percentile(pooled_brake, 99) / percentile(pooled_relay, 99)
+        verdict = "met" if ratio <= 1.25 else "NOT met"
+        print(f"all {args.repeat} runs pooled ({len(pooled_brake)} + {len(pooled_relay)} events):\n"
+              f"  brake node: {stats_text(pooled_brake)}\n  bare relay: {stats_text(pooled_relay)}\n"
+              f"  p99 ratio brake/relay {ratio:.2f} (target <= 1.25: {verdict})")
     bench_callback()
 
 
