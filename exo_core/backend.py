@@ -153,12 +153,27 @@ class InlineBackend(Backend):
         self._todo.clear()
 
 
+class _QueuedBackend(Backend):
+    """A backend whose futures report to a queue as they finish (``_q``; ``_futures`` by task key)."""
+
+    _q: queue.Queue[Outcome]
+    _futures: dict[str, Any]
+
+    def next_done(self, timeout: float) -> Outcome | None:
+        try:
+            out = self._q.get(timeout=timeout)
+        except queue.Empty:
+            return None
+        self._futures.pop(out[0], None)
+        return out
+
+
 def _init_worker() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the driver only
     limit_worker_blas()  # also when forked from a process whose limit was lifted
 
 
-class LocalBackend(Backend):
+class LocalBackend(_QueuedBackend):
     """A pool of ``workers`` local processes (``concurrent.futures.ProcessPoolExecutor``)."""
 
     def __init__(self, workers: int) -> None:
@@ -168,7 +183,7 @@ class LocalBackend(Backend):
         self.description = f"{workers} local worker processes"
         self._pool = ProcessPoolExecutor(max_workers=workers, initializer=_init_worker)
         self._q: queue.Queue[Outcome] = queue.Queue()
-        self._futures: dict[str, Future[Any]] = {}
+        self._futures = {}
 
     def submit(self, task: Task) -> None:
         fut = self._pool.submit(call_in_worker, task.fn, task.args)
@@ -181,14 +196,6 @@ class LocalBackend(Backend):
             self._q.put((key, False, exc) if exc is not None else (key, True, f.result()))
 
         fut.add_done_callback(done)
-
-    def next_done(self, timeout: float) -> Outcome | None:
-        try:
-            out = self._q.get(timeout=timeout)
-        except queue.Empty:
-            return None
-        self._futures.pop(out[0], None)
-        return out
 
     def cancel(self) -> None:
         for f in self._futures.values():
@@ -226,7 +233,7 @@ def check_choice(workers: int | None, dask: Any) -> None:
         check_address(dask)
 
 
-class DaskBackend(Backend):
+class DaskBackend(_QueuedBackend):
     """Tasks on a Dask cluster: ``address`` is the scheduler's (``tcp://HOST:PORT``) or a
     ``distributed.Client`` (then it is not closed by :meth:`close`)."""
 
@@ -248,7 +255,7 @@ class DaskBackend(Backend):
             self.client = address
             self.description = "Dask cluster (given client)"
         self._q: queue.Queue[Outcome] = queue.Queue()
-        self._futures: dict[str, Any] = {}
+        self._futures = {}
         self._run = uuid.uuid4().hex[:12]  # keys unique to this run on a shared scheduler
 
     def submit(self, task: Task) -> None:
@@ -267,14 +274,6 @@ class DaskBackend(Backend):
             # cancelled: nothing to report
 
         fut.add_done_callback(done)
-
-    def next_done(self, timeout: float) -> Outcome | None:
-        try:
-            out = self._q.get(timeout=timeout)
-        except queue.Empty:
-            return None
-        self._futures.pop(out[0], None)
-        return out
 
     def cancel(self) -> None:
         if self._futures:

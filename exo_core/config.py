@@ -10,6 +10,7 @@ documentation cannot drift from the code.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
@@ -163,6 +164,21 @@ def to_mapping(obj: Any) -> dict[str, Any]:
         else:
             out[f.name] = value
     return out
+
+
+def read_json(path: str | Path, what: str, name: str) -> tuple[Path, Any]:
+    """(file, document) of the JSON file ``path`` (or ``path/name`` when ``path`` is a directory);
+    :class:`ExoError` with one sentence naming the file (and the line) when it cannot be read or parsed.
+    ``what`` names the kind of file in the message ("sweep file")."""
+    p = Path(path)
+    if p.is_dir():
+        p = p / name
+    try:
+        return p, json.loads(p.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ExoError(f"{what} {p} cannot be read: {exc.strerror or exc}.") from None
+    except json.JSONDecodeError as exc:
+        raise ExoError(f"{what} {p} is not valid JSON (line {exc.lineno}).") from None
 
 
 def read_yaml(path: str | Path, error: type[ExoError], what: str) -> Any:

@@ -56,7 +56,7 @@ from typing import Any
 import numpy as np
 
 from .backend import Backend, Task, TaskStore, check_choice, make_backend, run_tasks
-from .config import ParamSpec, check, spec_of, to_mapping
+from .config import ParamSpec, check, read_json, spec_of, to_mapping
 from .errors import ExoError
 from .gait import REFERENCE_POINT, BVPResult, BVPStatus, GaitResult, GaitSolver, GaitSpec, SolverOptions
 from .model import Case
@@ -861,15 +861,7 @@ def write_map_figures(res: MapResult, out_dir: str | Path) -> list[Path]:
 
 def load_map_points(path: str | Path) -> list[dict[str, Any]]:
     """The rows of a ``map.json`` (``path``: the file or its directory), for reading a map back."""
-    p = Path(path)
-    if p.is_dir():
-        p = p / "map.json"
-    try:
-        data = json.loads(p.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ExoError(f"map file {p} cannot be read: {exc.strerror or exc}.") from None
-    except json.JSONDecodeError as exc:
-        raise ExoError(f"map file {p} is not valid JSON (line {exc.lineno}).") from None
+    p, data = read_json(path, "map file", "map.json")
     if not isinstance(data, dict) or not isinstance(data.get("points"), list):
         raise ExoError(f"map file {p} must hold an object with a list of points.")
     rows: list[dict[str, Any]] = data["points"]

@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import base64
 import html
-import json
 import math
 import re
 from collections.abc import Iterable, Sequence
@@ -23,6 +22,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+from .config import read_json
 from .errors import ExoError
 from .gait import Comparison
 from .study import Claim
@@ -281,12 +281,7 @@ def optimal_gait_section(res: Any) -> Section:
 
 def map_section(map_dir: Path) -> Section:
     """A map written by ``exo map`` (map.json and its heat maps)."""
-    try:
-        doc = json.loads((map_dir / "map.json").read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ExoError(f"map directory {map_dir} has no readable map.json: {exc.strerror or exc}.") from None
-    except json.JSONDecodeError as exc:
-        raise ExoError(f"map file {map_dir / 'map.json'} is not valid JSON (line {exc.lineno}).") from None
+    _, doc = read_json(map_dir / "map.json", "map file", "map.json")
     try:
         x, y = doc["x"], doc["y"]
         counts: dict[tuple[str, str], int] = {}

@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from .backend import Backend, Task, TaskStore, check_choice, make_backend, run_tasks
-from .config import check, to_mapping
+from .config import check, read_json, to_mapping
 from .errors import ExoError
 from .gait import (
     REFERENCE_POINT,
@@ -271,15 +271,7 @@ def write_sweep(points: Sequence[SweepPoint], out_dir: str | Path) -> tuple[Path
 
 def load_sweep(path: str | Path) -> list[SweepPoint]:
     """Read a ``sweep.json`` written by :func:`write_sweep` (``path``: the file or its directory)."""
-    p = Path(path)
-    if p.is_dir():
-        p = p / "sweep.json"
-    try:
-        data = json.loads(p.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ExoError(f"sweep file {p} cannot be read: {exc.strerror or exc}.") from None
-    except json.JSONDecodeError as exc:
-        raise ExoError(f"sweep file {p} is not valid JSON (line {exc.lineno}).") from None
+    p, data = read_json(path, "sweep file", "sweep.json")
     if not isinstance(data, list):
         raise ExoError(f"sweep file {p} must hold a list of points.")
     kinds = {f.name: f.type for f in fields(SweepPoint)}

@@ -151,7 +151,7 @@ def test_optimal_gait_section_renders_each_walker(tmp_path: Path) -> None:
 def test_a_map_directory_that_is_not_a_map_is_a_clear_error(tmp_path: Path) -> None:
     from exo_core.errors import ExoError
     from exo_core.report import map_section
-    with pytest.raises(ExoError, match="has no readable map.json"):
+    with pytest.raises(ExoError, match="map.json cannot be read"):
         map_section(tmp_path)
     (tmp_path / "map.json").write_text('{"x": 1}', encoding="utf-8")
     with pytest.raises(ExoError, match="is not an exo map"):
