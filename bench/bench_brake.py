@@ -34,7 +34,6 @@ cores here): compare within one run only.
 from __future__ import annotations
 
 import argparse
-import fcntl
 import math
 import os
 import random
@@ -46,13 +45,14 @@ import threading
 import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import IO, Any
+from typing import Any
 
 if __package__ in (None, ""):  # run as a script from the repo root without PYTHONPATH
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from exo_core import brake as core
 from exo_core.brake import BrakeConfig, EventKind, FootSample, Inputs, Leg
+from exo_nodes.domains import TESTS, free_domain
 
 RELAY_NS = "/relay"
 TARGETS = ("brake", "relay")
@@ -65,9 +65,8 @@ NODE_PARAMS = {"autostart": "true", "debounce": "0.0", "min_swing_time": "0.0", 
                "stale_timeout": "2.0"}
 MATCH_TIMEOUT = 20.0  # s: discovery is 0.3-2.7 s here; generous under load
 STOP_TIMEOUT = 5.0  # s: a child must exit this long after SIGINT
-DOMAIN_RANGE = range(100, 201)  # the tests' range and lock files: a test run never shares our domain
+DOMAIN_RANGE = TESTS  # the tests' range and lock files: a test run never shares our domain
 
-_domain_lock: IO[str] | None = None
 
 
 def percentile(values: Sequence[float], q: float) -> float:
@@ -410,21 +409,8 @@ def bench_dds(events: int, rate: float, block: int, client: str
 
 
 def configure_ros_environment(domain: int | None) -> int:
-    global _domain_lock
     if domain is None:
-        start = os.getpid() % len(DOMAIN_RANGE)
-        order = [DOMAIN_RANGE[(start + i) % len(DOMAIN_RANGE)] for i in range(len(DOMAIN_RANGE))]
-        for d in order:
-            f = open(Path(tempfile.gettempdir()) / f"exo-ros-domain-{d}.lock", "w")  # noqa: SIM115
-            try:
-                fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except OSError:
-                f.close()
-                continue
-            _domain_lock, domain = f, d
-            break
-        else:
-            domain = order[0]
+        domain = free_domain(DOMAIN_RANGE)  # the tests' range and lock files
     os.environ["ROS_DOMAIN_ID"] = str(domain)
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     os.environ.pop("ROS_STATIC_PEERS", None)

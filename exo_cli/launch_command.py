@@ -35,7 +35,6 @@ deadline passed; 2 bad input (options, the parameter file, an existing bag, a ga
 from __future__ import annotations
 
 import argparse
-import fcntl
 import json
 import math
 import os
@@ -48,7 +47,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import IO, Any
+from typing import Any
 
 import yaml
 
@@ -59,6 +58,7 @@ from exo_core.errors import ExoError
 from exo_core.lockstep import PlantRunConfig
 from exo_core.planning import GaitPlanner, GaitRequest
 from exo_core.plant import PlantConfig
+from exo_nodes.domains import free_domain
 
 DEBOUNCE = 0.002  # s: the brake logic's debounce for the simulated contacts (module docstring)
 DOMAINS = range(201, 233)  # outside the tests' 100-200; Fast DDS accepts up to 232
@@ -68,7 +68,6 @@ READY_TIMEOUT = 30.0  # s of wall time for the nodes to start and match
 #: recovery, 0.5 s of consistent contacts, little margin when the nodes start under load); a --params
 #: file may change it. Standing costs no energy; the reference closed loop stands as long.
 STAND_TIME = 2.0
-_domain_lock: IO[str] | None = None
 
 
 def add_launch_parser(sub: Any) -> None:
@@ -199,20 +198,9 @@ def node_commands(opts: Options) -> dict[str, list[str]]:
 
 def pick_domain() -> int:
     """``ROS_DOMAIN_ID`` if set, else a free one of :data:`DOMAINS` (held by a lock file while we run)."""
-    global _domain_lock
     if os.environ.get("ROS_DOMAIN_ID"):
         return int(os.environ["ROS_DOMAIN_ID"])
-    order = [DOMAINS[(os.getpid() + i) % len(DOMAINS)] for i in range(len(DOMAINS))]
-    for d in order:
-        f = open(Path(tempfile.gettempdir()) / f"exo-launch-domain-{d}.lock", "w")  # noqa: SIM115
-        try:
-            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            f.close()
-            continue
-        _domain_lock = f
-        return d
-    return order[0]
+    return free_domain(DOMAINS, "exo-launch-domain")
 
 
 # ------------------------------------------------------------------------------------------ watching

@@ -166,6 +166,16 @@ def to_mapping(obj: Any) -> dict[str, Any]:
     return out
 
 
+def json_value(v: Any) -> Any:
+    """``v`` as JSON can hold it: NaN -> None, infinities -> "inf" / "-inf", anything else as is."""
+    if isinstance(v, float):
+        if math.isnan(v):
+            return None
+        if math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+    return v
+
+
 def read_json(path: str | Path, what: str, name: str) -> tuple[Path, Any]:
     """(file, document) of the JSON file ``path`` (or ``path/name`` when ``path`` is a directory);
     :class:`ExoError` with one sentence naming the file (and the line) when it cannot be read or parsed.

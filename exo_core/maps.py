@@ -56,7 +56,7 @@ from typing import Any
 import numpy as np
 
 from .backend import Backend, Task, TaskStore, check_choice, make_backend, run_tasks
-from .config import ParamSpec, check, read_json, spec_of, to_mapping
+from .config import ParamSpec, check, json_value, read_json, spec_of, to_mapping
 from .errors import ExoError
 from .gait import REFERENCE_POINT, BVPResult, BVPStatus, GaitResult, GaitSolver, GaitSpec, SolverOptions
 from .model import Case
@@ -666,17 +666,8 @@ def _row_dict(res: MapResult, p: MapPoint) -> dict[str, Any]:
     return {k: d[k] for k in COLUMNS}
 
 
-def _jv(v: Any) -> Any:
-    if isinstance(v, float):
-        if math.isnan(v):
-            return None
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-    return v
-
-
 def _grid_json(a: np.ndarray) -> list[list[Any]]:
-    return [[_jv(float(v)) for v in row] for row in a]
+    return [[json_value(float(v)) for v in row] for row in a]
 
 
 def write_map(res: MapResult, out_dir: str | Path, plots: bool = True) -> list[Path]:
@@ -705,7 +696,7 @@ def write_map(res: MapResult, out_dir: str | Path, plots: bool = True) -> list[P
         "y": {"axis": spec.y.name, "label": spec.y.info.label, "unit": spec.y.info.unit,
               "values": list(spec.y.values)},
         "fixed": spec.fixed(), "cases": list(spec.cases), "model": to_mapping(res.model),
-        "options": {k: _jv(v) for k, v in to_mapping(res.options).items()},
+        "options": {k: json_value(v) for k, v in to_mapping(res.options).items()},
         "mass_definition": MASS_DEFINITION, "units": UNITS,
         "grids": {},
     }
@@ -720,7 +711,7 @@ def write_map(res: MapResult, out_dir: str | Path, plots: bool = True) -> list[P
         doc["grids"]["economy"] = {"value": _grid_json(np.array(res.economy)),
                                    "status": [[s.value for s in row] for row in res.economy_status],
                                    "reason": res.economy_reason}
-    doc["points"] = [{k: _jv(v) for k, v in r.items()} for r in rows]
+    doc["points"] = [{k: json_value(v) for k, v in r.items()} for r in rows]
     json_path = out / "map.json"
     json_path.write_text(json.dumps(doc, indent=1, allow_nan=False) + "\n", encoding="utf-8")
     paths = [csv_path, json_path]

@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import Any
 
 from .backend import Backend, Task, TaskStore, check_choice, make_backend, run_tasks
-from .config import check, read_json, to_mapping
+from .config import check, json_value, read_json, to_mapping
 from .errors import ExoError
 from .gait import (
     REFERENCE_POINT,
@@ -239,15 +239,6 @@ def headline_comparisons(model: ModelParams, options: SolverOptions | None = Non
 
 
 # -- files --------------------------------------------------------------------------------------
-def _json_value(v: Any) -> Any:
-    if isinstance(v, float):
-        if math.isnan(v):
-            return None
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-    return v
-
-
 def write_sweep(points: Sequence[SweepPoint], out_dir: str | Path) -> tuple[Path, Path]:
     """Write ``sweep.csv`` and ``sweep.json`` into ``out_dir`` (created if needed).
 
@@ -264,7 +255,7 @@ def write_sweep(points: Sequence[SweepPoint], out_dir: str | Path) -> tuple[Path
         w.writerow(COLUMNS)
         for r in rows:
             w.writerow([repr(r[k]) if isinstance(r[k], float) else r[k] for k in COLUMNS])
-    json_path.write_text(json.dumps([{k: _json_value(r[k]) for k in COLUMNS} for r in rows], indent=1,
+    json_path.write_text(json.dumps([{k: json_value(r[k]) for k in COLUMNS} for r in rows], indent=1,
                                     allow_nan=False) + "\n", encoding="utf-8")
     return csv_path, json_path
 

@@ -15,7 +15,6 @@
 
 from __future__ import annotations
 
-import fcntl
 import os
 import signal
 import subprocess
@@ -26,30 +25,17 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Any, TypeVar
+from typing import Any, TypeVar
+
+from exo_nodes.domains import TESTS, free_domain
 
 T = TypeVar("T")
 
-DOMAIN_RANGE = range(100, 201)
+DOMAIN_RANGE = TESTS
 DOMAIN_OVERRIDE = "EXO_TEST_ROS_DOMAIN_ID"
 DISCOVERY_TIMEOUT = 10.0  # s: generous against the 2.7 s slow mode of discovery
 
-_domain_lock: IO[str] | None = None  # held for the life of the test process
 _domain: int | None = None
-
-
-def _lock_domain(domain: int) -> bool:
-    global _domain_lock
-    f = open(Path(tempfile.gettempdir()) / f"exo-ros-domain-{domain}.lock", "w")  # noqa: SIM115
-    try:
-        fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError:
-        f.close()
-        return False
-    f.write(f"{os.getpid()}\n")
-    f.flush()
-    _domain_lock = f
-    return True
 
 
 def configure_ros_environment() -> int:
@@ -63,9 +49,7 @@ def configure_ros_environment() -> int:
     if os.environ.get(DOMAIN_OVERRIDE):
         domain = int(os.environ[DOMAIN_OVERRIDE])
     else:
-        start = os.getpid() % len(DOMAIN_RANGE)
-        order = [DOMAIN_RANGE[(start + i) % len(DOMAIN_RANGE)] for i in range(len(DOMAIN_RANGE))]
-        domain = next((d for d in order if _lock_domain(d)), order[0])
+        domain = free_domain(DOMAIN_RANGE)
     os.environ["ROS_DOMAIN_ID"] = str(domain)
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     os.environ.pop("ROS_STATIC_PEERS", None)
