@@ -188,7 +188,10 @@ def test_brake_commands_go_out_first_phase_and_events_reported_after_in_order(
     from exo_nodes.brake_logic import BrakeLogic
 
     context = rclpy.Context()
-    rclpy.init(context=context)
+    # a name of its own: this node stays in the graph of the test process after destroy_node, try_shutdown
+    # and context.destroy (seen with rmw_fastrtps), and a second "brake_logic" there made the by-name graph
+    # queries of the doc check that runs next read this node instead of the live one (a CI failure)
+    rclpy.init(args=["--ros-args", "-r", "__node:=brake_logic_in_process"], context=context)
     monkeypatch.setattr(rclpy.node, "get_default_context", lambda: context)  # BrakeLogic() takes none
     node = BrakeLogic()
     try:
@@ -234,3 +237,4 @@ def test_brake_commands_go_out_first_phase_and_events_reported_after_in_order(
     finally:
         node.destroy_node()
         rclpy.try_shutdown(context=context)
+        context.destroy()

@@ -89,13 +89,15 @@ def test_live_node_matches_the_doc(ros, processes: Processes) -> None:
             return None
         return (pubs, subs) if set(publications) <= set(pubs) and set(subscriptions) <= set(subs) else None
 
-    # 3 x the discovery timeout: once in CI (at 77 % of the suite) the node's topics were not in this
-    # process's graph after 10 s though the node was up; a passing run returns as soon as they are
+    # 3 x the discovery timeout, though the last CI failure here was not slow discovery: an in-process
+    # brake_logic of test_brake_logic.py stayed in the graph and the by-name queries read that one
     try:
         pubs, subs = wait_for(graph, 3 * DISCOVERY_TIMEOUT, "the node's topics in the graph")
     except TimeoutError as exc:
         seen = node.get_node_names_and_namespaces()
-        raise AssertionError(f"{exc}; nodes seen: {seen}; node alive: {proc.alive()}\n"
+        ghost = " (two of that name: the by-name queries may read one an earlier test left behind)" \
+            if seen.count((NODE, "/")) > 1 else ""
+        raise AssertionError(f"{exc}; nodes seen: {seen}{ghost}; node alive: {proc.alive()}\n"
                              f"{proc.stderr()}") from None
     assert {t: types for t, types in pubs.items() if t not in STANDARD_PUBLICATIONS} == {
         t: [typ] for t, (typ, _) in publications.items()}
