@@ -38,7 +38,9 @@ brake controller needs on top. Findings about rclpy 7.1 (Jazzy) behind the choic
   ``shutdown`` so ``on_shutdown`` runs and lifecycle managers see the node finalize.
 
 Executors (``run_node(..., executor=...)``): ``"single"`` (default) is ``SingleThreadedExecutor``;
-``"events"`` is ``rclpy.experimental.EventsExecutor`` (opt-in per node; the brake logic uses it). Findings
+``"events"`` is ``rclpy.experimental.EventsExecutor`` (opt-in per node; the brake logic and the planner use
+it: the planner's only traffic is the 1 kHz ``/clock`` of ``use_sim_time``, which cost it 0.26 of a core
+with ``SingleThreadedExecutor`` and 0.09 with this one, CPU time over 5 s of ``exo launch``). Findings
 about the EventsExecutor of rclpy 7.1.6 (the Jazzy wheel here):
 
 * Its ``spin()``, and ``spin_once()`` / ``spin_until_future_complete()`` *without* a timeout, run no

@@ -76,7 +76,7 @@ class Planner(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_node(Planner, args)
+    return run_node(Planner, args, executor="events")  # see exo_nodes._lifecycle: /clock at 1 kHz
 
 
 if __name__ == "__main__":

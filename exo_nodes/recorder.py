@@ -37,6 +37,7 @@ from typing import Any
 
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
@@ -192,7 +193,12 @@ class Recorder:
     def _raw_subscription(self, name: str, msg_type: Any, qos: QoSProfile) -> Subscription:
         def on_message(data: bytes, info: dict[str, Any]) -> None:
             self._on_message(name, data, info)
-        return self.node.create_subscription(msg_type, name, on_message, qos, raw=True)  # type: ignore[arg-type]
+        # no QoS event handlers (rclpy adds two per subscription by default, for its incompatible-QoS and
+        # -type warnings): each is an entity of the wait set SingleThreadedExecutor rebuilds at every wake-up,
+        # the monitor's main cost at 4 kHz of messages; an incompatible publisher is handled above instead
+        quiet = SubscriptionEventCallbacks(use_default_callbacks=False)
+        return self.node.create_subscription(msg_type, name, on_message, qos, raw=True,  # type: ignore[arg-type]
+                                             event_callbacks=quiet)
 
     def _on_message(self, name: str, data: bytes, info: dict[str, Any]) -> None:
         topic = self.topics[name]

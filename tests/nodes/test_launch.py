@@ -35,12 +35,22 @@ GRAPH_TOPICS = {"/clock", "/exo/joint_states", "/exo/left/foot_wrench", "/exo/ri
 BRAKE_TOPICS = {"/exo/left/knee_brake", "/exo/right/knee_brake", "/exo/brake_state"}
 
 
+DISTURBED_MISSES = 0.01  # fraction of the joint states: a monitor starved by the host (see launch)
+
+
 def launch(*args: str, timeout: float = 120.0, attempts: int = 3) -> tuple[int, Any, str, float]:
     """Run ``exo launch --json ARGS`` (this test run's ROS domain is inherited); (status, JSON, stderr, s).
 
-    A run the host disturbed is repeated: stale contacts in the simulation (the brake logic starved of CPU
-    for more than its 50 ms stale timeout, seen on this 2-core machine under load from other processes)
-    lock the swing knee and end in a fall that says nothing about the graph. Each repeat is printed.
+    A run the host disturbed is repeated; each repeat is printed. Two disturbances seen on this 2-core
+    machine, neither of which says anything about the graph:
+
+    * stale contacts in the simulation (the brake logic starved of CPU for more than its 50 ms stale
+      timeout, under load from other processes) lock the swing knee and end in a fall;
+    * a starved energy monitor: at a real-time factor of 1 the graph takes ~1.8 of the 2 cores (monitor
+      0.7, plant 0.65, brake logic 0.3), so a busy spell of the host lets the monitor fall more than its
+      1000-deep queues behind. It then misses samples of every stream, counted and reported (once in CI:
+      697 of 3365 joint states, a 173 ms hole in the first step), and the energies it can still give are
+      trapezoids over the holes. A run where it missed more than :data:`DISTURBED_MISSES` is repeated.
     """
     for attempt in range(1, attempts + 1):
         t0 = time.monotonic()
@@ -50,9 +60,14 @@ def launch(*args: str, timeout: float = 120.0, attempts: int = 3) -> tuple[int, 
                            capture_output=True, text=True, timeout=timeout, env=os.environ.copy())
         doc = json.loads(p.stdout) if p.stdout.strip().startswith("{") else None
         stale = [f for f in (doc or {}).get("brake_faults", []) if f.startswith("stale")]
-        if not stale or p.returncode == 0 or attempt == attempts:
+        monitor = (doc or {}).get("monitor", {})
+        missed, received = int(monitor.get("missed_joint_states", 0)), int(monitor.get("joint_states", 0))
+        why = (stale[0] if stale and p.returncode != 0 else
+               f"the monitor missed {missed} of {missed + received} joint states"
+               if missed > DISTURBED_MISSES * (missed + received) else None)
+        if why is None or attempt == attempts:
             return p.returncode, doc, p.stderr, time.monotonic() - t0
-        print(f"\nexo launch {' '.join(args)}: disturbed run ({stale[0]}), repeated")
+        print(f"\nexo launch {' '.join(args)}: disturbed run ({why}), repeated")
     raise AssertionError("unreachable")
 
 
