@@ -41,6 +41,7 @@ class LoopResult:
     fallen: str | None
     time: float
     brake_counts: bk.FaultCounts = field(default_factory=bk.FaultCounts)
+    start: StepRecord | None = None  # the start from standing (Plant.start: no energy, a DS "from rest")
 
     @property
     def success(self) -> bool:
@@ -88,4 +89,5 @@ def simulate(solver: GaitSolver, plan: GaitResult, plant_config: PlantConfig | N
     while plant.fallen is None and plant.time < cfg.duration - 1e-12 and not done():
         plant_events.extend(plant.advance(min(dt, cfg.duration - plant.time)))
         feed()  # at a pending touchdown: the brake logic sees the landing foot before the impact
-    return LoopResult(list(plant.steps), plant_events, brake_events, plant.fallen, plant.time, state.counts)
+    return LoopResult(list(plant.steps), plant_events, brake_events, plant.fallen, plant.time, state.counts,
+                      plant.start)

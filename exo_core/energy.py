@@ -420,7 +420,8 @@ class PublishedWalk:
     """What a plant node publishes during a closed-loop walk, in publication order: one
     :class:`~exo_core.plant.PlantSample` per tick (``exo/joint_states``), then the
     :class:`~exo_core.plant.StepRecord` of each step completed in that tick (its double support goes out on
-    ``exo/double_support``: :meth:`DoubleSupport.from_applied`); the plant's events and step records (the
+    ``exo/double_support``: :meth:`DoubleSupport.from_applied`), the start from standing first (index -1,
+    a double support "from rest", in the tick of its push-off); the plant's events and step records (the
     reference energies)."""
 
     feed: list[PlantSample | StepRecord]
@@ -451,5 +452,5 @@ def published_walk(plant: Plant, brakes: BrakeConfig, steps: int) -> PublishedWa
     while sim.running:
         tick = sim.tick(0.0)
         events.extend(tick.events)
-        publish(tick.completed)
+        publish(([tick.started] if tick.started is not None else []) + tick.completed)
     return PublishedWalk(feed, events, list(plant.steps), plant.fallen)

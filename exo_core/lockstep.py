@@ -93,6 +93,7 @@ class Tick:
     wait: Wait | None
     markers: bool
     ended: bool
+    started: StepRecord | None = None  # the start from standing, in the tick of its push-off (Plant.start)
 
 
 @dataclass
@@ -118,6 +119,7 @@ class LockstepPlant:
         self.since = 0.0
         self.stats = WaitStats()
         self._reported = 0  # steps handed out as completed
+        self._start_reported = False  # Plant.start handed out (Tick.started)
         self._awaited = 0  # ticks since the trailing knee's release became awaited (0: not awaited)
         self._context = "start"  # of the awaited release: "start" (from standing) or "step"
         self._release_at: dict[str, int] = {}  # context -> the tick its release came at last time
@@ -214,7 +216,9 @@ class LockstepPlant:
         self.wait = None if ended else self.expected()
         if self.wait is not None:
             self.deadline, self.since = wall + self.wait.timeout, wall
-        return Tick(events, completed, self.wait, markers, ended)
+        started = p.start if p.start is not None and not self._start_reported else None
+        self._start_reported = self._start_reported or started is not None
+        return Tick(events, completed, self.wait, markers, ended, started)
 
 
 class Tether:

@@ -266,7 +266,8 @@ class Plant:
         self._ds_last: dict[DSBrakes, DSResult] = {}  # last double support per brake pattern (warm starts)
         self._events: list[PlantEvent] = []  # reported by the next advance()
         self.set_plan(plan)
-        self.start: StepRecord | None = None  # the push-off from standing (its W_ds is the start cost)
+        # the push-off from standing (no energy counted; ``applied`` the double support "from rest")
+        self.start: StepRecord | None = None
         q0, _, _ = solver.boundary(plan.spec)
         if self.config.stand_time > 0.0:
             # standing in the touchdown posture of a virtual step on the right foot: the right foot
@@ -793,7 +794,12 @@ class Plant:
             events[0] = replace(events[0], message=f"{trailing.value} knee released: the walk starts at "
                                 "the first step's initial rates (gait initiation is not modelled, no energy "
                                 "counted)")
-            self.start = replace(rec, W_ds=0.0)
+            # published as a double support "from rest" (rates before T^- zero, no impulses): a meter
+            # starts the first step at its push-off, as the plant does, and counts nothing for it
+            rest = np.zeros(6)
+            start = AppliedDS(s.wait_since, s.t, (rest, rest, rest, th_b[SWAP_JOINTS], th_a[SWAP_JOINTS]),
+                              rest, rest, 0.0, 0.0, 0.0)
+            self.start = replace(rec, W_ds=0.0, applied=start)
         elif not (iry >= -FEASIBILITY_TOL and -foot.heel - 1e-9 <= cop <= foot.cop_end + 1e-9):
             s.fallen = (f"the push-off after the {trailing.value} knee's release needs the centre of "
                         f"pressure at {cop:+.3f} m, outside the foot [{-foot.heel:g}, {foot.cop_end:g}] m")

@@ -43,8 +43,9 @@ class Walk:
 
 
 def walk(case: Case) -> Walk:
-    """published_walk, with a double support "from rest" for the start from standing (which a plant may
-    publish: the meter then starts the first step at its push-off)."""
+    """published_walk as (kind, message) pairs: "js" joint states, "ds" double supports, and "start" the
+    plant's double support "from rest" for the start from standing (the meter then starts the first step
+    at its push-off)."""
     if case in _WALKS:
         return _WALKS[case]
     solver = GaitSolver(ModelParams(), case)
@@ -53,16 +54,18 @@ def walk(case: Case) -> Walk:
     assert w.fallen is None
     start = next(e.time for e in w.events if e.kind is PlantEventKind.START)
     push = next((e.time for e in w.events if e.kind is PlantEventKind.PUSH_OFF), start)  # alone: no wait
-    rest = np.zeros(6)
     feed: list[tuple[str, object]] = []
     for item in w.feed:
         if isinstance(item, PlantSample):
             feed.append(("js", item))
         else:
             assert item.applied is not None
-            feed.append(("ds", DoubleSupport.from_applied(item.applied, item.stance)))
-        if isinstance(item, PlantSample) and abs(item.time - push) < 1e-12:
-            feed.append(("start", DoubleSupport(start, push - start, (rest,) * 5, rest, rest)))
+            ds = DoubleSupport.from_applied(item.applied, item.stance)
+            feed.append(("start" if item.index == -1 else "ds", ds))
+    starts = [ds for kind, ds in feed if kind == "start"]
+    assert len(starts) == 1 and isinstance(starts[0], DoubleSupport)
+    assert starts[0].from_rest and starts[0].energies() == (0.0, 0.0)  # no energy for the start
+    assert (starts[0].t_touchdown, starts[0].t_push_off) == pytest.approx((start, push), abs=1e-12)
     ref = simulate(solver, plan, brake_config=BRAKES, config=LoopConfig(steps=STEPS))
     _WALKS[case] = Walk(feed, w.steps, ref.steps)
     return _WALKS[case]
@@ -113,7 +116,8 @@ def test_meter_reproduces_the_closed_loop_energies(case: Case) -> None:
 
 
 def test_without_a_start_message_the_first_step_counts_the_start_wait() -> None:
-    """A plant that publishes nothing for the start from standing: the meter saw the walker at rest,
+    """A plant that publishes nothing for the start from standing (bags recorded before the plant did):
+    the meter saw the walker at rest,
     so the first step runs from there; it includes the 2 ms wait before the first push-off and
     integrates straight across the push-off's jump: 0.15 % low (measured), within the issue's 1 %."""
     w = walk(Case.EXO)

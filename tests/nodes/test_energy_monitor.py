@@ -103,14 +103,11 @@ def test_monitor_recomputes_the_plants_energies(ros, processes: Processes, case:
     got = [energy_of(m) for m in replay.energies.wait(STEPS, 10.0, "energies")]
     assert [int(e["step"]) for e in got] == [1, 2, 3]
     for e, r in zip(got, w.steps, strict=True):
-        # the first step: the plant publishes nothing for the start from standing, so the monitor starts
-        # it when it saw the walker at rest and integrates across the push-off (0.15 % low on W_ss)
-        rel_ss = 3e-3 if r.index == 0 else 2e-5
-        assert e["W_ss"] == pytest.approx(r.W_ss, rel=rel_ss)
+        # the first step too: the plant's double support "from rest" starts it at the push-off
+        assert e["W_ss"] == pytest.approx(r.W_ss, rel=2e-5)
         assert e["W_ds"] == pytest.approx(r.W_ds, rel=1e-6)
-        assert e["W"] == pytest.approx(r.W, rel=2e-4 if r.index == 0 else 1e-6)
-        assert (e["t_start"], e["t_end"]) == pytest.approx((0.0 if r.index == 0 else r.t_start, r.t_end),
-                                                           abs=1e-9)
+        assert e["W"] == pytest.approx(r.W, rel=1e-6)
+        assert (e["t_start"], e["t_end"]) == pytest.approx((r.t_start, r.t_end), abs=1e-9)
     wait_for(lambda: replay.summary().get("steps") == str(STEPS), 5.0, "the summary with every step")
     summary = replay.summary()
     assert summary["missed_joint_states"] == "0" and summary["skipped_steps"] == "0"

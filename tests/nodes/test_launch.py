@@ -88,8 +88,8 @@ def check_energies(doc: Any, case: Case, steps: int) -> None:
     assert [r["step"] for r in doc["steps"]] == list(range(1, steps + 1))
     missed, received = int(doc["monitor"]["missed_joint_states"]), int(doc["monitor"]["joint_states"])
     for r, w in zip(doc["steps"], closed_loop(case, steps), strict=True):
-        first = r["step"] == 1  # the start from standing: see msgs_doc/energy_monitor.md
-        assert r["W"] == pytest.approx(r["W_plant"], rel=2e-4 if first else (1e-6 if not missed else 1e-5))
+        # the first step too (the plant's double support "from rest" starts it at the push-off)
+        assert r["W"] == pytest.approx(r["W_plant"], rel=1e-6 if not missed else 1e-5)
         assert r["W_plant"] == pytest.approx(w, rel=1e-9)  # the graph walks closed_loop.simulate's walk
     assert missed <= 0.05 * received and doc["monitor"]["skipped_steps"] == "0"
     if missed:
@@ -109,7 +109,7 @@ def test_launch_walks_measures_and_records_every_topic(ros_domain: int, tmp_path
     b = open_bag(bag)  # strict: the monitor closed it on SIGINT
     counts = {t.name: t.message_count for t in b.info.topics}
     assert GRAPH_TOPICS | BRAKE_TOPICS <= set(counts), sorted(counts)
-    assert counts["/exo/energy"] == 3 and counts["/exo/double_support"] == 3
+    assert counts["/exo/energy"] == 3 and counts["/exo/double_support"] == 3 + 1  # the steps and the start
     assert counts["/exo/joint_states"] >= int(doc["monitor"]["joint_states"])
     assert all(counts[t] >= 1 for t in GRAPH_TOPICS | BRAKE_TOPICS)
 

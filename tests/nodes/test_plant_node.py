@@ -110,8 +110,9 @@ def test_exo_graph_walks_as_the_closed_loop(ros, processes: Processes) -> None:
     got = obs.steps(3)
     summary = obs.summary("walked 3 steps")
     assert_steps_equal(got, want, rel=1e-12)
-    ds = obs.ds.wait(3)
-    for msg, rec in zip(ds, want.steps, strict=True):
+    ds = obs.ds.wait(3 + 1)
+    assert want.start is not None
+    for msg, rec in zip(ds, [want.start, *want.steps], strict=True):  # the start "from rest" first
         assert rec.applied is not None
         points = ds_points(rec.applied, rec.stance)
         names = wi.JOINT_NAMES
@@ -196,9 +197,11 @@ def test_no_release_is_a_fall_reported_with_its_reason(ros, processes: Processes
     falls = [s for s in obs.statuses("event") if s.level == DiagnosticStatus.ERROR]
     assert [s.message for s in falls] == [summary["fallen"]]
     assert float(summary["time"]) == pytest.approx(1.25, abs=2e-3)
+    # still publishing, the state of the fall: wait for it (the observer may still be taking samples from
+    # before the fall out of its 1000-deep queue: once it was at 1.099 s after the fall's summary came)
     n = len(obs.joints.messages)
-    obs.joints.wait(n + 1, timeout=5.0)
-    assert seconds(obs.joints.messages[-1].header.stamp) == pytest.approx(float(summary["time"]))
+    wait_for(lambda: len(obs.joints.messages) > n and seconds(obs.joints.messages[-1].header.stamp)
+             == pytest.approx(float(summary["time"])), 5.0, "a joint state at the fall's time")
     assert stop(plant).clean
 
 
