@@ -38,9 +38,10 @@ brake controller needs on top. Findings about rclpy 7.1 (Jazzy) behind the choic
   ``shutdown`` so ``on_shutdown`` runs and lifecycle managers see the node finalize.
 
 Executors (``run_node(..., executor=...)``): ``"single"`` (default) is ``SingleThreadedExecutor``;
-``"events"`` is ``rclpy.experimental.EventsExecutor`` (opt-in per node; the brake logic and the planner use
-it: the planner's only traffic is the 1 kHz ``/clock`` of ``use_sim_time``, which cost it 0.26 of a core
-with ``SingleThreadedExecutor`` and 0.09 with this one, CPU time over 5 s of ``exo launch``). Findings
+``"events"`` is ``rclpy.experimental.EventsExecutor`` (opt-in per node; the brake logic, the planner and the
+energy monitor use it. The planner's only traffic is the 1 kHz ``/clock`` of ``use_sim_time``, which cost
+it 0.26 of a core with ``SingleThreadedExecutor`` and 0.09 with this one; the monitor, ~4000 messages a
+second, 0.71 and 0.40: CPU time during ``exo launch``, msgs_doc/energy_monitor.md). Findings
 about the EventsExecutor of rclpy 7.1.6 (the Jazzy wheel here):
 
 * Its ``spin()``, and ``spin_once()`` / ``spin_until_future_complete()`` *without* a timeout, run no
@@ -56,7 +57,8 @@ about the EventsExecutor of rclpy 7.1.6 (the Jazzy wheel here):
   final fail-safe message goes out as with the default executor.
 * It rejects nodes with guard conditions (``RuntimeError: Guard conditions not supported``), and a
   subscription callback that takes the message info (``(msg, info)``) ends the spin with ``SystemError:
-  null argument to internal routine`` at the first message (both measured); the brake node uses neither.
+  null argument to internal routine`` at the first message (both measured); the brake node uses neither,
+  and the monitor's recorder subscribes without the message info (``Recorder(message_info=False)``).
 
 ``autostart`` (bool parameter, default false, read-only): configure and activate right after start, as
 ``ros2 lifecycle set NODE configure`` then ``activate`` would; otherwise the node waits, unconfigured,

@@ -26,11 +26,12 @@ from trajectory_msgs.msg import JointTrajectory
 from exo_core.energy import DoubleSupport, EnergyMeter, MonitorConfig, StepEnergy
 from exo_nodes import brake_interface as bi
 from exo_nodes import walk_interface as wi
-from exo_nodes._lifecycle import run_node
+from exo_nodes._lifecycle import ExecutorKind, run_node
 from exo_nodes.parameters import config_from_node, declare_config
 from exo_nodes.recorder import Recorder, Tap, deeper
 
 HARDWARE_ID = "exo_energy_monitor"
+EXECUTOR: ExecutorKind = "events"
 
 
 def double_support_of(msg: JointTrajectory, t_touchdown: float) -> DoubleSupport:
@@ -76,7 +77,8 @@ class EnergyMonitor(Node):
         self.recorder: Recorder | None = None
         if cfg.bag:
             self.recorder = Recorder(self, cfg.bag, chunk_size=cfg.chunk_size, flush_period=cfg.flush_period,
-                                     discovery_period=cfg.discovery_period, taps=taps)
+                                     discovery_period=cfg.discovery_period, taps=taps,
+                                     message_info=EXECUTOR != "events")
             self.inputs = [self.recorder.topics[self.resolve_topic_name(t)].subscription for t in taps]
             self.get_logger().info(f"recording every topic into {self.recorder.path}")
         else:
@@ -140,7 +142,7 @@ class EnergyMonitor(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_node(EnergyMonitor, args)
+    return run_node(EnergyMonitor, args, executor=EXECUTOR)
 
 
 if __name__ == "__main__":

@@ -19,6 +19,9 @@ The energy monitor owns one (parameter ``bag``). What it does:
 * **times**: log time = the middleware's receive time, publish time = the source timestamp (both wall
   clock ns, as ``ros2 bag record`` without ``--use-sim-time``); the sequence is the publication's sequence
   number. Simulated time is in the messages' headers and on ``/clock``, which is recorded like any topic.
+  With ``message_info=False`` (for a node on the EventsExecutor, whose subscriptions cannot take the
+  message info in rclpy 7.1.6: see ``exo_nodes._lifecycle``) log time and publish time are the wall clock
+  when the callback runs (the EventsExecutor runs it as the message arrives) and the sequence is 0.
 * **crash safety**: the writer's small chunks (``chunk_size``) and flushes (``flush_period`` of wall time,
   also from its background thread) bound what a SIGKILL loses; :meth:`close` (SIGINT/SIGTERM, via the
   node's ``on_exit``) writes the last chunk, the summary and ``metadata.yaml``.
@@ -30,6 +33,7 @@ A topic whose type is not installed here, or that has several types, is not reco
 from __future__ import annotations
 
 import importlib
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -119,8 +123,10 @@ class Recorder:
     """Records the graph of ``node`` into the bag directory ``path`` (module docstring)."""
 
     def __init__(self, node: Node, path: str | Path, *, chunk_size: int = 4096, flush_period: float = 0.5,
-                 discovery_period: float = 0.25, taps: dict[str, Tap] | None = None) -> None:
+                 discovery_period: float = 0.25, taps: dict[str, Tap] | None = None,
+                 message_info: bool = True) -> None:
         self.node = node
+        self.message_info = message_info
         self.writer = BagWriter(path, chunk_size=chunk_size, flush_period=flush_period,
                                 library="exo_nodes.recorder (exo_core.bag)")
         self.topics: dict[str, _Topic] = {}
@@ -193,12 +199,15 @@ class Recorder:
     def _raw_subscription(self, name: str, msg_type: Any, qos: QoSProfile) -> Subscription:
         def on_message(data: bytes, info: dict[str, Any]) -> None:
             self._on_message(name, data, info)
+
+        def on_data(data: bytes) -> None:
+            self._on_message(name, data, {})
         # no QoS event handlers (rclpy adds two per subscription by default, for its incompatible-QoS and
         # -type warnings): each is an entity of the wait set SingleThreadedExecutor rebuilds at every wake-up,
         # the monitor's main cost at 4 kHz of messages; an incompatible publisher is handled above instead
         quiet = SubscriptionEventCallbacks(use_default_callbacks=False)
-        return self.node.create_subscription(msg_type, name, on_message, qos, raw=True,  # type: ignore[arg-type]
-                                             event_callbacks=quiet)
+        return self.node.create_subscription(msg_type, name, on_message if self.message_info else on_data,
+                                             qos, raw=True, event_callbacks=quiet)  # type: ignore[arg-type]
 
     def _on_message(self, name: str, data: bytes, info: dict[str, Any]) -> None:
         topic = self.topics[name]
@@ -206,7 +215,7 @@ class Recorder:
         if not self.closed:
             if not topic.declared:
                 self._declare(topic, [i.qos_profile for i in self.node.get_publishers_info_by_topic(name)])
-            recv = int(info.get("received_timestamp") or 0)
+            recv = int(info.get("received_timestamp") or time.time_ns())
             src = int(info.get("source_timestamp") or recv)
             seq = int(info.get("publication_sequence_number") or 0) % 2**32
             try:

@@ -46,11 +46,12 @@ def launch(*args: str, timeout: float = 120.0, attempts: int = 3) -> tuple[int, 
 
     * stale contacts in the simulation (the brake logic starved of CPU for more than its 50 ms stale
       timeout, under load from other processes) lock the swing knee and end in a fall;
-    * a starved energy monitor: at a real-time factor of 1 the graph takes ~1.8 of the 2 cores (monitor
-      0.7, plant 0.65, brake logic 0.3), so a busy spell of the host lets the monitor fall more than its
-      1000-deep queues behind. It then misses samples of every stream, counted and reported (once in CI:
-      697 of 3365 joint states, a 173 ms hole in the first step), and the energies it can still give are
-      trapezoids over the holes. A run where it missed more than :data:`DISTURBED_MISSES` is repeated.
+    * a starved energy monitor: at a real-time factor of 1 the graph takes ~1.6 of the 2 cores (plant
+      0.65, monitor 0.4, brake logic 0.35: msgs_doc/energy_monitor.md), so a busy spell of the host lets
+      the monitor fall more than its 1000-deep queues behind. It then misses samples of every stream,
+      counted and reported (once in CI: 697 of 3365 joint states, a 173 ms hole in the first step), and
+      the energies it can still give are trapezoids over the holes. A run where it missed more than
+      :data:`DISTURBED_MISSES` is repeated.
     """
     for attempt in range(1, attempts + 1):
         t0 = time.monotonic()
