@@ -713,9 +713,10 @@ def test_fuzz_truncations_and_mutations_end_cleanly(tmp_path: Path, chunk_crc: b
                 list(open_bag(d))
             except ExoError:
                 pass
-    elapsed = time.monotonic() - t_start
     assert "ok/ok" in outcomes and any(k.startswith("truncated") for k in outcomes)
-    assert elapsed < 10, elapsed
+    # no bound on the total time: each case has its own deadline (a hang fails there); the total took
+    # 13.7 s once in CI on a busy host, against ~5 s usually
+    print(f"\n{sum(outcomes.values())} cases in {time.monotonic() - t_start:.1f} s: {outcomes}")
 
 
 def test_fuzz_metadata_yaml(tmp_path: Path) -> None:
