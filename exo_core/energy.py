@@ -452,5 +452,5 @@ def published_walk(plant: Plant, brakes: BrakeConfig, steps: int) -> PublishedWa
     while sim.running:
         tick = sim.tick(0.0)
         events.extend(tick.events)
-        publish(([tick.started] if tick.started is not None else []) + tick.completed)
+        publish(tick.records)
     return PublishedWalk(feed, events, list(plant.steps), plant.fallen)

@@ -95,6 +95,11 @@ class Tick:
     ended: bool
     started: StepRecord | None = None  # the start from standing, in the tick of its push-off (Plant.start)
 
+    @property
+    def records(self) -> list[StepRecord]:
+        """The records whose double support goes out with this tick: the start (if now), then the steps."""
+        return ([self.started] if self.started is not None else []) + self.completed
+
 
 @dataclass
 class WaitStats:

@@ -173,7 +173,7 @@ class PlantNode(Node):
 
     def publish_tick(self, tick: Tick) -> None:
         sample = self.publish_state(tick.markers)
-        for r in ([tick.started] if tick.started is not None else []) + tick.completed:
+        for r in tick.records:
             if r.applied is not None:  # None: no feasible double support (the fall is reported below)
                 self.ds.publish(m.ds_msg(ds_points(r.applied, r.stance), m.sim_time(r.applied.t_touchdown)))
         statuses = [m.event_status(self.status, e) for e in tick.events]
