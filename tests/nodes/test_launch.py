@@ -162,7 +162,10 @@ def test_sigterm_to_the_launch_stops_every_node(ros_domain: int) -> None:
     def nodes_started() -> bool:
         tasks = Path(f"/proc/{p.pid}/task")
         for task in tasks.iterdir() if tasks.exists() else ():
-            children.update(int(c) for c in (task / "children").read_text().split())
+            try:
+                children.update(int(c) for c in (task / "children").read_text().split())
+            except FileNotFoundError:  # a thread of the launcher ended between the listing and the read
+                continue
         return len(children) >= 4
     deadline = time.monotonic() + 30.0
     while not nodes_started() and time.monotonic() < deadline:
