@@ -21,8 +21,11 @@ out of the timeline; what the new process outputs during the cut counts at t. Th
 outputs after the SIGTERM are checked separately (both locked) and are not part of the timeline.
 
 Timing over DDS: every ``within`` of an expectation is widened by an *allowance* (default 5 ms: DDS
-both ways plus the node's work, p99 ~2 ms measured here) and the recovery/staleness decisions, which
-the core takes on clock time, come up to one sample later than in the pure run. A run in which this
+both ways plus the node's work, p99 ~2 ms measured here), and by how late this process sent the
+messages scheduled in that window (:func:`runner_lateness`: the node cannot answer a message before it
+is sent; a CI run once failed on a flight fault 0.5 ms past its window, its message sent 9.5 ms late).
+The recovery/staleness decisions, which the core takes on clock time, come up to one sample later
+than in the pure run. A run in which this
 process published a message more than 10 ms late, or the node reports (``max_tick_gap`` in its final
 summary) that its staleness timer came more than 10 ms late, was *disturbed*: the machine was too busy
 to say anything about timing; :func:`run_dds` repeats a disturbed run that failed (``retries``).
@@ -69,6 +72,7 @@ from std_msgs.msg import Bool, String
 from exo_core.brake import EPS, SAFE_COMMANDS, Brake, Commands, Event, FootSample, Leg, Phase
 from exo_core.errors import ExoError
 from exo_core.scenario import (
+    Expectation,
     ExpectationResult,
     Message,
     Observation,
@@ -330,6 +334,7 @@ class Verdict:
     dds: ExpectationResult
     pure: ExpectationResult
     transport: float | None  # s: triggering message -> matching output here; None: no triggered output
+    slack: float = 0.0  # s: how late this runner sent the messages in the window, added to its ``within``
 
 
 @dataclass
@@ -385,6 +390,8 @@ class DdsResult:
             r = v.dds
             lat = "" if r.latency is None else f" [{r.latency * 1e3:.1f} ms after t" + (
                 "" if v.transport is None else f"; message to output {v.transport * 1e3:.2f} ms") + "]"
+            if v.slack >= 5e-4:
+                lat += f" (within + {v.slack * 1e3:.1f} ms: this runner sent the window's messages that late)"
             lines.append(f"  {'ok  ' if r.passed else 'FAIL'} #{r.expectation.index} "
                          f"{v.pure.expectation.describe()}: {r.detail}{lat}")
         lines += [f"  FAIL {p}" for p in self.problems]
@@ -397,7 +404,8 @@ class DdsResult:
             return None if x is None else round(x * 1e3, 3)
         expectations = [{"index": v.dds.expectation.index, "expectation": v.pure.expectation.describe(),
                          "passed": v.dds.passed, "detail": v.dds.detail, "latency_ms": ms(v.dds.latency),
-                         "core_latency_ms": ms(v.pure.latency), "transport_ms": ms(v.transport)}
+                         "core_latency_ms": ms(v.pure.latency), "transport_ms": ms(v.transport),
+                         "runner_late_ms": ms(v.slack)}
                         for v in self.verdicts]
         return {"name": self.scenario.name, "source": self.scenario.source, "passed": self.passed,
                 "expectations": expectations,
@@ -431,6 +439,27 @@ def latency_text(values: Sequence[float]) -> str:
     if not s["n"]:
         return "none"
     return f"n {s['n']}, median {s['median']:.2f} ms, p99 {s['p99']:.2f} ms, max {s['max']:.2f} ms"
+
+
+def runner_lateness(pub_times: dict[float, float], lo: float, hi: float) -> float:
+    """The most (s) a message scheduled in [lo, hi] went out after its time (0: none late or none sent).
+
+    The node cannot answer a message before it is sent: an expectation's window is widened by this, so
+    that the verdict is on the node, not on this process's scheduling (which LATE_LIMIT bounds).
+    """
+    return max((max(0.0, p - t) for t, p in pub_times.items() if lo - EPS <= t <= hi + EPS), default=0.0)
+
+
+def judge(expectations: Sequence[Expectation], observations: Sequence[Observation], initial: Commands,
+          pub_times: dict[float, float], allowance: float
+          ) -> tuple[tuple[ExpectationResult, ...], list[float]]:
+    """The DDS verdicts: each timed expectation's ``within`` widened by ``allowance`` and by
+    :func:`runner_lateness` over its window (returned too, s); count expectations as they are."""
+    slacks = [0.0 if e.count is not None else runner_lateness(pub_times, e.t, e.t + e.within)
+              for e in expectations]
+    widened = [e if e.count is not None else dataclasses.replace(e, within=e.within + allowance + slack)
+               for e, slack in zip(expectations, slacks, strict=True)]
+    return check_expectations(widened, observations, initial), slacks
 
 
 def _trigger_time(pub_times: dict[float, float], t: float) -> float:
@@ -581,11 +610,9 @@ class ScenarioRun:
             if proc.popen.poll() is None:
                 self.stop(proc, signal.SIGINT)
         observations = link.timeline(initial)
-        widened = [e if e.count is not None else dataclasses.replace(e, within=e.within + self.allowance)
-                   for e in s.expectations]
-        results = check_expectations(widened, observations, initial)
-        verdicts = tuple(Verdict(d, p, _transport(d, p, pure, pub_times, restarts))
-                         for d, p in zip(results, pure.results, strict=True))
+        results, slacks = judge(s.expectations, observations, initial, pub_times, self.allowance)
+        verdicts = tuple(Verdict(d, p, _transport(d, p, pure, pub_times, restarts), slack)
+                         for d, p, slack in zip(results, pure.results, slacks, strict=True))
         commands = aligned_latencies(_brake_changes(pure.observations, SAFE_COMMANDS),
                                      _brake_changes(observations, initial), pub_times, restarts)
         events = aligned_latencies(_events(pure.observations), _events(observations), pub_times, restarts)

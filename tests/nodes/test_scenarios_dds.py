@@ -19,9 +19,9 @@ from pathlib import Path
 
 import pytest
 
-from exo_core.brake import Fault
-from exo_core.scenario import load_scenario
-from exo_nodes.scenario_runner import run_dds
+from exo_core.brake import SAFE_COMMANDS, Event, EventKind, Fault
+from exo_core.scenario import Observation, load_scenario
+from exo_nodes.scenario_runner import DEFAULT_ALLOWANCE, judge, run_dds, runner_lateness
 
 ROOT = Path(__file__).resolve().parents[2]
 LIBRARY = sorted((ROOT / "scenarios").glob("*.yaml"))
@@ -54,6 +54,28 @@ def test_library_scenario_passes_against_the_live_node(path: Path, tmp_path: Pat
         pytest.skip(f"inconclusive, this machine is too busy: {result.disturbance}\n{result.report()}")
     assert result.passed, result.report()
     assert all(rc == 0 and locked for _, rc, locked in result.exits), result.exits
+
+
+def test_a_window_is_widened_by_how_late_the_runner_sent_its_messages() -> None:
+    """CI's failure (stop 8): both_feet_off's flight fault (t 2.0, within 0.11 s) arrived 0.5 ms past
+    2.115 s because this process sent the 2.10 s samples 9.5 ms late. The node is judged from when
+    its messages went out: the same observation passes with the lateness known, fails without it."""
+    flight = next(e for e in load_scenario(ROOT / "scenarios" / "both_feet_off.yaml").expectations
+                  if e.fault is Fault.FLIGHT)
+    seen = [Observation(2.1155, SAFE_COMMANDS,  # over DDS an event is timed at its receipt
+                        (Event(2.1155, EventKind.FAULT, None, Fault.FLIGHT, "flight"),))]
+    schedule = {round(2.0 + 0.005 * k, 3): round(2.0 + 0.005 * k, 3) for k in range(40)}
+    late = {**schedule, 2.1: 2.1095, 2.105: 2.1095}
+    assert runner_lateness(schedule, 2.0, 2.11) == 0.0
+    assert runner_lateness(late, 2.0, 2.11) == pytest.approx(0.0095)
+    assert runner_lateness(late, 2.2, 2.3) == 0.0  # outside the window: nothing added
+    on_time, = judge([flight], seen, SAFE_COMMANDS, schedule, DEFAULT_ALLOWANCE)[0]
+    widened, slack = judge([flight], seen, SAFE_COMMANDS, late, DEFAULT_ALLOWANCE)
+    assert not on_time.passed, on_time.detail
+    assert widened[0].passed and slack == [pytest.approx(0.0095)], widened[0].detail
+    count = next(e for e in load_scenario(ROOT / "scenarios" / "both_feet_off.yaml").expectations
+                 if e.count is not None)
+    assert judge([count], seen, SAFE_COMMANDS, late, DEFAULT_ALLOWANCE)[1] == [0.0]  # counts not widened
 
 
 def exo(*args: str, timeout: float = 120.0) -> subprocess.CompletedProcess[str]:
