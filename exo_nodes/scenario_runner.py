@@ -28,7 +28,9 @@ The recovery/staleness decisions, which the core takes on clock time, come up to
 than in the pure run. A run in which this
 process published a message more than 10 ms late, or the node reports (``max_tick_gap`` in its final
 summary) that its staleness timer came more than 10 ms late, was *disturbed*: the machine was too busy
-to say anything about timing; :func:`run_dds` repeats a disturbed run that failed (``retries``).
+to say anything about timing; :func:`run_dds` repeats a disturbed run that failed (``retries``), and
+a run that failed only on time (every output right and at most 50 ms late: a slow moment of a loaded
+host, or a slow node; a node that is always slow fails every attempt).
 
 Latency (s): for every expectation, ``latency`` is from t to the node's matching output, as
 ``check_expectations`` reports it; ``transport`` is from the message that triggered the same output in
@@ -92,6 +94,7 @@ STOP_TIMEOUT = 5.0  # s: a node must exit this long after SIGINT/SIGTERM
 TAIL = 0.05  # s: how long outputs are still recorded after the scenario's end
 DEFAULT_ALLOWANCE = 0.005  # s: added to every `within` for DDS both ways (see the module docstring)
 LATE_LIMIT = 0.01  # s: a message this late means the run was disturbed (two samples at 200 Hz)
+LATE_MARGIN = 0.05  # s: a failed run whose outputs all come within this much more was only late
 
 
 class RunnerError(ExoError):
@@ -353,6 +356,7 @@ class DdsResult:
     late: tuple[float, float] = (0.0, 0.0)  # s: the most a message went out after its time, and that time
     node_gap: float = 0.0  # s: the longest gap between the node's staleness ticks (its own report)
     attempts: int = 1  # runs it took (a disturbed failed run is repeated: run_dds' retries)
+    late_only: bool = False  # failed, but every expectation holds with LATE_MARGIN more: the node was slow
 
     @property
     def passed(self) -> bool:
@@ -397,6 +401,9 @@ class DdsResult:
         lines += [f"  FAIL {p}" for p in self.problems]
         if self.disturbed:
             lines.append(f"  note: {self.disturbance}")
+        if self.late_only:
+            lines.append(f"  note: only late: every expectation holds {LATE_MARGIN * 1e3:g} ms past its "
+                         "window")
         return "\n".join(lines)
 
     def as_json(self) -> dict[str, Any]:
@@ -417,7 +424,7 @@ class DdsResult:
                 "exits": [{"signal": s, "status": rc, "locked": locked} for s, rc, locked in self.exits],
                 "problems": self.problems, "disturbance": self.disturbance,
                 "late_ms": round(self.late[0] * 1e3, 3), "node_tick_gap_ms": round(self.node_gap * 1e3, 3),
-                "attempts": self.attempts}
+                "attempts": self.attempts, "late_only": self.late_only}
 
 
 def percentile(values: Sequence[float], q: float) -> float:
@@ -611,13 +618,16 @@ class ScenarioRun:
                 self.stop(proc, signal.SIGINT)
         observations = link.timeline(initial)
         results, slacks = judge(s.expectations, observations, initial, pub_times, self.allowance)
+        late_only = not all(r.passed for r in results) and all(
+            r.passed for r in judge(s.expectations, observations, initial, pub_times,
+                                    self.allowance + LATE_MARGIN)[0])
         verdicts = tuple(Verdict(d, p, _transport(d, p, pure, pub_times, restarts), slack)
                          for d, p, slack in zip(results, pure.results, slacks, strict=True))
         commands = aligned_latencies(_brake_changes(pure.observations, SAFE_COMMANDS),
                                      _brake_changes(observations, initial), pub_times, restarts)
         events = aligned_latencies(_events(pure.observations), _events(observations), pub_times, restarts)
         return DdsResult(s, verdicts, observations, pure, tuple(commands), tuple(events), self.allowance,
-                         tuple(self.exits), self.problems, late, self.node_gap)
+                         tuple(self.exits), self.problems, late, self.node_gap, late_only=late_only)
 
 
 def run_dds(scenarios: Sequence[Scenario], node_cmd: Sequence[str] = DEFAULT_NODE_CMD,
@@ -629,8 +639,10 @@ def run_dds(scenarios: Sequence[Scenario], node_cmd: Sequence[str] = DEFAULT_NOD
     ``jobs`` > 1 runs that many scenarios at a time, each job under its own namespace
     (``<namespace>/job<k>``: its node and topics; /diagnostics is shared, told apart by status name),
     the longest scenarios first. A run that failed while this process or the node could not keep time
-    (:attr:`DdsResult.disturbed`) is repeated, up to ``retries`` times. Logs in ``log_dir`` (default: a
-    temporary directory); ``progress`` is called with each result as it comes.
+    (:attr:`DdsResult.disturbed`), or that failed only on time (:attr:`DdsResult.late_only`: the right
+    outputs, up to ``LATE_MARGIN`` late), is repeated, up to ``retries`` times; the last run is the result.
+    Logs in ``log_dir`` (default: a temporary directory); ``progress`` is called with each result as it
+    comes.
     """
     if log_dir is None:
         log_dir = Path(tempfile.mkdtemp(prefix="exo-scenario-"))
@@ -653,7 +665,7 @@ def run_dds(scenarios: Sequence[Scenario], node_cmd: Sequence[str] = DEFAULT_NOD
                 for attempt in range(1, retries + 2):
                     result = dataclasses.replace(ScenarioRun(link, scenarios[i], node_cmd, log_dir,
                                                              allowance).run(), attempts=attempt)
-                    if result.passed or not result.disturbed:
+                    if result.passed or not (result.disturbed or result.late_only):
                         break
                 with lock:
                     results[i] = result

@@ -21,7 +21,7 @@ import pytest
 
 from exo_core.brake import SAFE_COMMANDS, Event, EventKind, Fault
 from exo_core.scenario import Observation, load_scenario
-from exo_nodes.scenario_runner import DEFAULT_ALLOWANCE, judge, run_dds, runner_lateness
+from exo_nodes.scenario_runner import DEFAULT_ALLOWANCE, LATE_MARGIN, judge, run_dds, runner_lateness
 
 ROOT = Path(__file__).resolve().parents[2]
 LIBRARY = sorted((ROOT / "scenarios").glob("*.yaml"))
@@ -72,6 +72,9 @@ def test_a_window_is_widened_by_how_late_the_runner_sent_its_messages() -> None:
     on_time, = judge([flight], seen, SAFE_COMMANDS, schedule, DEFAULT_ALLOWANCE)[0]
     widened, slack = judge([flight], seen, SAFE_COMMANDS, late, DEFAULT_ALLOWANCE)
     assert not on_time.passed, on_time.detail
+    only_late, = judge([flight], seen, SAFE_COMMANDS, schedule, DEFAULT_ALLOWANCE + LATE_MARGIN)[0]
+    assert only_late.passed  # what makes run_dds repeat such a run (DdsResult.late_only)
+    assert not judge([flight], [], SAFE_COMMANDS, schedule, DEFAULT_ALLOWANCE + LATE_MARGIN)[0][0].passed
     assert widened[0].passed and slack == [pytest.approx(0.0095)], widened[0].detail
     count = next(e for e in load_scenario(ROOT / "scenarios" / "both_feet_off.yaml").expectations
                  if e.count is not None)
