@@ -2,10 +2,10 @@ rosbag2_bagfile_information:
   version: 9
   storage_identifier: mcap
   duration:
-    nanoseconds: 7251801235
+    nanoseconds: 7741940519
   starting_time:
-    nanoseconds_since_epoch: 1797217422059035829
-  message_count: 11750
+    nanoseconds_since_epoch: 1797863128946324434
+  message_count: 11758
   topics_with_message_count:
     - topic_metadata:
         name: /diagnostics
@@ -28,7 +28,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
-      message_count: 40
+      message_count: 41
     - topic_metadata:
         name: /exo/double_support_plan
         type: trajectory_msgs/msg/JointTrajectory
@@ -130,21 +130,6 @@ rosbag2_bagfile_information:
               sec: 9223372036
               nsec: 854775807
             avoid_ros_namespace_conventions: false
-          - history: unknown
-            depth: 0
-            reliability: reliable
-            durability: volatile
-            deadline:
-              sec: 9223372036
-              nsec: 854775807
-            lifespan:
-              sec: 9223372036
-              nsec: 854775807
-            liveliness: automatic
-            liveliness_lease_duration:
-              sec: 9223372036
-              nsec: 854775807
-            avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_043e627780fcad87a22d225bc2a037361dba713fca6a6b9f4b869a5aa0393204
       message_count: 1
     - topic_metadata:
@@ -152,21 +137,6 @@ rosbag2_bagfile_information:
         type: rcl_interfaces/msg/Log
         serialization_format: cdr
         offered_qos_profiles:
-          - history: unknown
-            depth: 0
-            reliability: reliable
-            durability: transient_local
-            deadline:
-              sec: 9223372036
-              nsec: 854775807
-            lifespan:
-              sec: 10
-              nsec: 0
-            liveliness: automatic
-            liveliness_lease_duration:
-              sec: 9223372036
-              nsec: 854775807
-            avoid_ros_namespace_conventions: false
           - history: unknown
             depth: 0
             reliability: reliable
@@ -220,7 +190,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564
-      message_count: 2902
+      message_count: 2903
     - topic_metadata:
         name: /exo/double_support
         type: trajectory_msgs/msg/JointTrajectory
@@ -242,7 +212,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_179b33eba59d676f6d967ac71fe35e7ca2f64b2f3928f4a018cec115e213796e
-      message_count: 2
+      message_count: 3
     - topic_metadata:
         name: /exo/joint_states
         type: sensor_msgs/msg/JointState
@@ -264,7 +234,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e
-      message_count: 2902
+      message_count: 2903
     - topic_metadata:
         name: /exo/left/foot_wrench
         type: geometry_msgs/msg/WrenchStamped
@@ -286,7 +256,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_8dc3deaf06b2ab281f9f9a742a8961c328ca7cec16e3fd6586d3a5c83fa78f77
-      message_count: 2901
+      message_count: 2903
     - topic_metadata:
         name: /exo/markers
         type: visualization_msgs/msg/MarkerArray
@@ -308,7 +278,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_86cb8800b6fb05b5eff1abd7a56f62a5641d3ae9a1c29e78e67e704f1d067dcf
-      message_count: 86
+      message_count: 87
     - topic_metadata:
         name: /exo/right/foot_wrench
         type: geometry_msgs/msg/WrenchStamped
@@ -330,7 +300,7 @@ rosbag2_bagfile_information:
               nsec: 854775807
             avoid_ros_namespace_conventions: false
         type_description_hash: RIHS01_8dc3deaf06b2ab281f9f9a742a8961c328ca7cec16e3fd6586d3a5c83fa78f77
-      message_count: 2901
+      message_count: 2902
   compression_format: ""
   compression_mode: ""
   relative_file_paths:
@@ -338,9 +308,9 @@ rosbag2_bagfile_information:
   files:
     - path: walk_alone_0.mcap
       starting_time:
-        nanoseconds_since_epoch: 1797217422059035829
+        nanoseconds_since_epoch: 1797863128946324434
       duration:
-        nanoseconds: 7251801235
-      message_count: 11750
+        nanoseconds: 7741940519
+      message_count: 11758
   custom_data: ~
   ros_distro: jazzy
