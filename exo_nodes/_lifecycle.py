@@ -37,7 +37,8 @@ brake controller needs on top. Findings about rclpy 7.1 (Jazzy) behind the choic
 * rclpy runs no lifecycle transition on exit (``destroy_node`` leaves the state as it is); run_node triggers
   ``shutdown`` so ``on_shutdown`` runs and lifecycle managers see the node finalize.
 
-Executors (``run_node(..., executor=...)``): ``"single"`` (default) is ``SingleThreadedExecutor``;
+Executors (``run_node(..., executor=...)``; the environment variable ``EXO_EXECUTOR`` puts every node on
+one, for a baseline: :func:`executor_kind`): ``"single"`` (default) is ``SingleThreadedExecutor``;
 ``"events"`` is ``rclpy.experimental.EventsExecutor`` (opt-in per node; the brake logic, the planner and the
 energy monitor use it. The planner's only traffic is the 1 kHz ``/clock`` of ``use_sim_time``, which cost
 it 0.26 of a core with ``SingleThreadedExecutor`` and 0.09 with this one; the monitor, ~4000 messages a
@@ -98,6 +99,17 @@ JOIN_TIMEOUT = 2.0  # s: longest wait for a running callback before on_exit runs
 SPIN_SLICE = 0.25  # s: one EventsExecutor spin call (see above); the stop event is checked in between
 ExecutorKind = Literal["single", "events"]
 EXECUTORS: tuple[ExecutorKind, ...] = ("single", "events")
+EXECUTOR_ENV = "EXO_EXECUTOR"  # "single" or "events": every node on that executor (bench/bench_graph.py)
+
+
+def executor_kind(default: ExecutorKind) -> ExecutorKind:
+    """The executor a node runs on: ``$EXO_EXECUTOR`` if set (a baseline for benchmarks, or to rule the
+    executor out when diagnosing), else the node's ``default``. ValueError names the allowed values."""
+    value = os.environ.get(EXECUTOR_ENV, "") or default
+    for kind in EXECUTORS:
+        if value == kind:
+            return kind
+    raise ValueError(f"{EXECUTOR_ENV} must be one of: {', '.join(EXECUTORS)}, got {value!r}.")
 
 
 class ExoLifecycleNode(LifecycleNode):
@@ -231,9 +243,13 @@ def run_node(node_factory: Callable[[], Node], args: list[str] | None = None,
     module docstring). Status 0 after a signal, 1 after an exception in a callback, 2 for a bad start-up
     parameter.
     """
-    kind = executor
-    if kind not in EXECUTORS:  # a programming error: raise before anything starts
-        raise ValueError(f"executor must be one of: {', '.join(EXECUTORS)}, got {kind!r}.")
+    if executor not in EXECUTORS:  # a programming error: raise before anything starts
+        raise ValueError(f"executor must be one of: {', '.join(EXECUTORS)}, got {executor!r}.")
+    try:
+        kind = executor_kind(executor)
+    except ValueError as exc:
+        print(f"{sys.argv[0] if args is None else args[0]}: error: {exc}", file=sys.stderr)
+        return 2
     stop = _Stop()
     # Handlers first: a signal during start-up then stops the node as soon as it runs.
     previous = {s: signal.signal(s, stop.handler) for s in (signal.SIGINT, signal.SIGTERM)}

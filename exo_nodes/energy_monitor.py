@@ -26,7 +26,7 @@ from trajectory_msgs.msg import JointTrajectory
 from exo_core.energy import DoubleSupport, EnergyMeter, MonitorConfig, StepEnergy
 from exo_nodes import brake_interface as bi
 from exo_nodes import walk_interface as wi
-from exo_nodes._lifecycle import ExecutorKind, run_node
+from exo_nodes._lifecycle import ExecutorKind, executor_kind, run_node
 from exo_nodes.parameters import config_from_node, declare_config
 from exo_nodes.recorder import Recorder, Tap, deeper
 
@@ -78,7 +78,7 @@ class EnergyMonitor(Node):
         if cfg.bag:
             self.recorder = Recorder(self, cfg.bag, chunk_size=cfg.chunk_size, flush_period=cfg.flush_period,
                                      discovery_period=cfg.discovery_period, taps=taps,
-                                     message_info=EXECUTOR != "events")
+                                     message_info=executor_kind(EXECUTOR) != "events")
             self.inputs = [self.recorder.topics[self.resolve_topic_name(t)].subscription for t in taps]
             self.get_logger().info(f"recording every topic into {self.recorder.path}")
         else:
