@@ -261,6 +261,8 @@ def run_node(node_factory: Callable[[], Node], args: list[str] | None = None,
         except ExoError as exc:
             print(f"{sys.argv[0] if args is None else args[0]}: error: {exc}", file=sys.stderr)
             return 2
+        if kind != executor:
+            node.get_logger().info(f"{EXECUTOR_ENV}={kind}: on the {kind} executor instead of {executor}")
         autostart(node)
         unknown = undeclared_overrides(node)
         if unknown:

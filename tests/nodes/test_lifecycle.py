@@ -82,6 +82,25 @@ def test_bad_startup_parameter_is_one_line_exit_2(processes: Processes, override
     assert err.strip().splitlines()[-1].endswith(f"error: {sentence}")
 
 
+def test_bad_exo_executor_is_one_line_exit_2(processes: Processes, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("EXO_EXECUTOR", "multi")  # the benchmarks' override (bench/bench_graph.py)
+    proc = processes.script(PROBE, name="bad_executor")
+    assert proc.popen.wait(10) == 2
+    err = proc.stderr()
+    assert "Traceback" not in err
+    sentence = "EXO_EXECUTOR must be one of: single, events, got 'multi'."
+    assert err.strip().splitlines()[-1].endswith(f"error: {sentence}")
+
+
+def test_exo_executor_puts_a_node_on_that_executor(ros, processes: Processes,
+                                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setenv("EXO_EXECUTOR", "single")  # the events probe, on SingleThreadedExecutor: still answers
+    probe = Probe(ros, processes, "-p", "autostart:=true", argv=[sys.executable, str(PROBE_EVENTS)])
+    probe.proc.wait_for_output("EXO_EXECUTOR=single: on the single executor instead of events\n")
+    assert probe.ready().startswith("hello active ")
+    assert stop(probe.proc).clean
+
+
 def test_undeclared_startup_parameter_is_warned_about(processes: Processes) -> None:
     proc = processes.script(PROBE, "-p", "gian:=2.0", "-p", "gain:=2.0", name="typo")
     proc.wait_for_output("start-up parameters not declared by this node (typos?): gian\n")
