@@ -11,10 +11,12 @@ the cores busy over that window (CPU seconds per wall second), and the graph's t
 Baseline in the same run: every node on rclpy's ``SingleThreadedExecutor`` (``EXO_EXECUTOR=single``),
 against the shipped choice (the planner, brake logic and energy monitor on the ``EventsExecutor``),
 interleaved ``--repeat`` times with a walk of the biped alone (shipped executors, no brake node: no
-lockstep); medians and the ratio. Each run's missed joint states and mean W are
-printed too, and the real-time factor the plant reached (it runs in lockstep with the brake logic, so
-a slow graph walks slower than real time): the two must walk the same energies (the executor changes
-no number).
+lockstep); medians and the ratio. Each run also prints the monitor's missed joint states, the mean W
+(the two executors must walk the same energies: the executor changes no number), the real-time
+factor the plant reached (it runs in lockstep with the brake logic, so a slow graph walks slower than
+real time), its lockstep waits (wall time; how many ended at their timeout: the ``release_sync``
+waits after each tick while the tick of the trailing knee's release is not known go unanswered by
+design, exo_core/lockstep.py; the slowest answer) and its tether holds.
 
 Run: ``.venv/bin/python bench/bench_graph.py [--steps N] [--repeat N]`` (the installed package is what
 the launcher's node processes run; reinstall after changing exo_nodes).
@@ -56,6 +58,8 @@ class Run:
     rtf: float  # the walk's real-time factor, as the plant reports it (nan: not found)
     waiting: float  # s of wall time the plant waited for the brake logic's answers (lockstep)
     held: float  # s of wall time the tether held the plant (it ran max_lead ahead of the brake logic)
+    unanswered: int  # lockstep waits that ended at their timeout (release_sync while the tick is learned)
+    slowest: float  # s: the slowest answered lockstep wait
 
 
 def cpu_seconds() -> dict[str, float]:
@@ -120,7 +124,9 @@ def one(executor: str, steps: int, period: float, busy: float, domain: int) -> R
     return Run(executor, cores, tb - ta, int(mon.get("missed_joint_states", -1)),
                int(mon.get("joint_states", -1)), float(doc["W_mean"]),
                summary.get("real_time_factor", math.nan), summary.get("wall_waiting", math.nan),
-               summary.get("tether.held", 0.0))
+               summary.get("tether.held", 0.0),
+               int(summary.get("timeouts.release", 0) + summary.get("timeouts.touchdown", 0)),
+               max(summary.get("slowest.release", 0.0), summary.get("slowest.touchdown", 0.0)))
 
 
 def plant_summary(bag: Path) -> dict[str, float]:
@@ -155,7 +161,8 @@ def main() -> None:
             per_node = "  ".join(f"{n} {c:.2f}" for n, c in r.cores.items())
             print(f"  {ex:8s} window {r.window:4.1f} s  {per_node}  total {sum(r.cores.values()):.2f}  "
                   f"missed {r.missed}/{r.received}  W {r.w_mean:.4f} J  real-time factor {r.rtf:.2f} "
-                  f"(lockstep waits {r.waiting:.2f} s, tether {r.held:.2f} s)", flush=True)
+                  f"(lockstep waits {r.waiting:.2f} s, {r.unanswered} ended unanswered, slowest answer "
+                  f"{r.slowest * 1e3:.1f} ms; tether {r.held:.2f} s)", flush=True)
     print(f"load average after: {os.getloadavg()[0]:.2f}")
     print(f"\nmedian cores busy over the walk, {args.repeat} walks each ({args.steps} steps):")
     print(f"{'node':16s} {'shipped':>8s} {'single':>8s} {'ratio':>6s} {'alone':>8s}")
