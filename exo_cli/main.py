@@ -24,10 +24,12 @@ import exo_cli.commands.scenario as scenario
 import exo_cli.commands.simulate as simulate
 import exo_cli.commands.solve as solve
 import exo_cli.commands.study as study
+import exo_cli.commands.warmup as warmup
 from exo_core.common.errors import ExoError
 
 #: The command modules, in the order ``exo --help`` lists their verbs.
-COMMANDS = (solve, study, design, map_, report, run, launch, simulate, campaign, scenario, replay, bag)
+COMMANDS = (solve, study, design, map_, report, run, launch, simulate, campaign, scenario, replay, bag,
+            warmup)
 
 
 class CliError(Exception):

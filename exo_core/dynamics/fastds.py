@@ -149,14 +149,18 @@ def vertex_bounds(Gp: Array, gp: Array, combos: Array, tol: float) -> tuple[Arra
 
 
 def warmup() -> None:
-    """Compile (or load from cache) the kernels."""
+    """Compile (or load from cache) the kernels the double-support minimisation calls: these, and
+    :func:`local_min` and :func:`edge_bounds` below (``exo_core.kernels``)."""
     for d in (2, 3):
         z = np.zeros((1, d))
         v = np.zeros(1)
         B = np.zeros((1, d))
+        box = np.vstack([np.eye(d), -np.eye(d)])
         energy_points(z, v, B, v, B, v, B, B, v, 1e-9)
         energy_and_gradient(z[0], v, B, v, B, v, B)
-        vertex_bounds(np.vstack([np.eye(d), -np.eye(d)]), np.ones(2 * d), np.zeros((1, d), np.int64), 1e-9)
+        vertex_bounds(box, np.ones(2 * d), np.zeros((1, d), np.int64), 1e-9)
+        local_min(z[0], v, B, v, B, v, B, box, np.ones(2 * d), np.zeros(0, np.int64), 1e-9, 5)
+        edge_bounds(box, np.ones(2 * d), 1e-9)
 
 
 # -- exact local minimisation (active set on the kinks and the constraints) -------------------------
