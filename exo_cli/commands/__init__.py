@@ -2,5 +2,7 @@
 
 Each module has ``add_parsers(sub)``, which adds its verb(s) to the ``exo`` subparsers object ``sub`` with
 the function that runs the verb as the parser's ``func`` default (``cmd_<verb>(args) -> exit status``).
-:func:`exo_cli.main.build_parser` calls them in the order of ``exo_cli.main.COMMANDS``.
+:data:`exo_cli.main.VERBS` lists every verb with its module and help line, and
+:func:`exo_cli.main.build_parser` imports a module only when one of its verbs is chosen (``exo --help`` lists
+the verbs from the table): a new verb goes into that table too.
 """

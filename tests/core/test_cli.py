@@ -1,13 +1,17 @@
-"""The ``exo`` command line as a user runs it: a separate process, exit codes, stdout/stderr."""
+"""The ``exo`` command line as a user runs it (a separate process, exit codes, stdout/stderr); its verbs."""
 
 from __future__ import annotations
 
+import argparse
 import json
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
+
+from exo_cli.main import PACKAGE, VERBS, build_parser
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -101,6 +105,43 @@ def test_help(cmd: tuple[str, ...]) -> None:
     proc = run(*cmd, "--help")
     assert proc.returncode == 0
     assert "usage" in proc.stdout
+
+
+def _verbs(parser: argparse.ArgumentParser) -> Any:
+    return next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+
+
+def test_the_verb_table_is_what_the_command_modules_add() -> None:
+    """``exo_cli.main.VERBS`` (what ``exo --help`` lists without importing a command) names each verb, its
+    module and its help line as that module's ``add_parsers`` does, in the same order; a parser built for
+    one verb gives the same help, for the verb and for ``exo``, as the whole parser."""
+    whole = build_parser()
+    sub = _verbs(whole)
+    assert [(a.dest, a.help) for a in sub._choices_actions] == [(v.name, v.help) for v in VERBS]
+    for v in VERBS:
+        assert sub.choices[v.name].get_default("func").__module__ == f"{PACKAGE}.{v.module}", v.name
+        one = build_parser((v.name,))
+        assert _verbs(one).choices[v.name].format_help() == sub.choices[v.name].format_help()
+        assert one.format_help() == whole.format_help()
+    assert build_parser(()).format_help() == whole.format_help()
+
+
+@pytest.mark.parametrize("argv, commands", [
+    (["--help"], []), ([], []), (["bogus"], []), (["--version"], []),
+    (["solve", "--help"], ["solve"]), (["sweep", "--help"], ["study"]), (["bag", "info", "--help"], ["bag"]),
+])
+def test_only_the_chosen_command_is_imported(argv: list[str], commands: list[str]) -> None:
+    """``exo VERB ...`` imports VERB's command module and no other; ``exo`` without a verb none, nor NumPy,
+    SciPy or Numba (the start-up times: bench/bench_cli.py)."""
+    code = ("import json, sys\nfrom exo_cli.main import main\n"
+            f"try:\n    main({argv!r})\nexcept SystemExit:\n    pass\n"
+            "print(json.dumps([sorted(m for m in sys.modules if m.startswith('exo_cli.commands.')),"
+            " sorted({m.split('.')[0] for m in sys.modules} & {'numpy', 'scipy', 'numba'})]))\n")
+    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    loaded, heavy = json.loads(proc.stdout.splitlines()[-1])
+    assert loaded == [f"{PACKAGE}.{c}" for c in commands]
+    if not commands:
+        assert heavy == [], "exo without a verb needs no numerics"
 
 
 def test_simulate_walks_the_biped_alone_like_its_plan() -> None:

@@ -96,10 +96,14 @@ def test_imports_go_down_only(path: Path) -> None:
 
 def test_no_import_cycles() -> None:
     """No module of exo_core, exo_nodes or exo_cli imports itself through others, counting every import
-    statement, those inside functions included."""
+    statement, those inside functions included, and exo_cli.main's imports of the command modules by name."""
     paths = [*MODULES, *sorted((ROOT / "exo_nodes").rglob("*.py")), *sorted((ROOT / "exo_cli").rglob("*.py"))]
     names = {module_name(p): p for p in paths}
     graph = {n: sorted({t for _, t, _ in imports(p) if t in names and t != n}) for n, p in names.items()}
+    from exo_cli.main import COMMANDS  # imported by name (importlib), the chosen verb's only
+
+    assert set(COMMANDS) <= set(names)
+    graph["exo_cli.main"] = sorted({*graph["exo_cli.main"], *COMMANDS})
     state: dict[str, int] = {}
     stack: list[str] = []
 
