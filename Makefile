@@ -7,6 +7,10 @@ PYTHON ?= python3
 VENV := .venv
 VPY := $(VENV)/bin/python
 STAMP := $(VENV)/.stamp
+INSTALLED := $(VENV)/.installed
+# What a regular install of the project copies into the venv: a change to any of them reinstalls it.
+SOURCES := pyproject.toml package.xml $(wildcard resource/* exo_nodes/launchers/*) \
+	$(shell find exo_core exo_nodes exo_cli -name __pycache__ -prune -o -type f \( -name '*.py' -o -name '*.yaml' \) -print)
 PIP := $(VPY) -m pip
 
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
@@ -35,20 +39,31 @@ $(STAMP): pyproject.toml
 	$(PIP) install -q ".[test]"
 	@touch $@
 
-# Every run: quick regular (non-editable) reinstall of the project itself, so the venv matches the tree.
-venv: $(STAMP)
+# Regular (non-editable) reinstall of the project itself when its files changed, so the venv matches the
+# tree; then the Numba cache of the installed copy (exo warmup: ~40 s on a fresh install, again for the
+# kernels of an edited kernel module, ~1 s otherwise), so `exo solve` and `exo launch` start warm.
+# Nothing to do when nothing changed.
+$(INSTALLED): $(STAMP) $(SOURCES)
 	@rm -rf build
+	@echo "installing the project into $(VENV), then compiling its Numba kernels (exo warmup)"
 	@$(PIP) install -q --no-deps --no-build-isolation --force-reinstall .
+	$(VENV)/bin/exo warmup
+	@touch $@
+
+venv: $(INSTALLED)
 
 demo: venv
 	$(VENV)/bin/exo launch --steps 10
 
+# The tests import the source tree, which has a Numba cache of its own: warm it first (~1 s when warm).
 test: venv
+	@$(VPY) -m exo_cli.main warmup
 	$(VPY) -m pytest
 
 # The library's tests without the slow ones (tests/core -m 'not slow': no DDS, no node processes), for a
 # quick local run; `make test` runs everything.
 quick: venv
+	@$(VPY) -m exo_cli.main warmup
 	$(VPY) -m pytest tests/core -m 'not slow'
 
 lint: venv

@@ -10,9 +10,11 @@ with one status line per group (``exo_nodes.runtime.startup``)::
     for done in warm(report=lambda g, cached: print(g.title, "loading" if cached else "compiling")):
         print(done)                      # "single-support flow: compiled 5 kernels in 12.4 s"
 
-The cache is keyed by the source file's path and modification time: a reinstall of the package (which
-rewrites its files) invalidates it. ``GROUPS`` lists every kernel the commands and nodes call from Python
-(a test checks that after :func:`warm` a gait solve and a closed-loop walk compile nothing).
+The cache is keyed by the source file's path and its content (a SHA-256 since numba 0.68): an installed copy
+and the source tree have a cache each; a reinstall keeps the installed one valid (pip leaves the cache
+files in ``__pycache__``), an edit of a kernel module invalidates that module's entries. ``GROUPS`` lists
+every kernel the commands and nodes call from Python (a test checks that after :func:`warm` the gait solves
+and closed-loop walks of ``exo solve`` and ``exo simulate`` compile nothing).
 """
 
 from __future__ import annotations

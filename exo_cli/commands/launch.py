@@ -4,7 +4,12 @@ Starts ``energy_monitor`` (recording with ``--bag DIR``), ``planner``, ``brake_l
 only) and ``plant`` (paused) as ``python -m exo_nodes.nodes.<name> --ros-args ...``, every node with
 ``use_sim_time`` on the plant's ``/clock``, in a ROS domain of its own (``ROS_DOMAIN_ID`` if set, else one of
 201-232 picked from the pid and held by a lock file) with ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST``.
-Once the monitor's inputs have matched the plant's publishers (its ``/diagnostics`` summary says so) and
+Start-up: each node logs what it is doing (``compiling kernels: ...`` when the Numba cache is cold: ``exo
+warmup`` builds it) and ``ready`` once it spins; this command shows those lines and waits for every node's
+``ready`` as long as each progresses (a log line or CPU time within ``--ready-timeout`` s; at most
+:data:`READY_LIMIT` s in all), then for discovery. When it gives up it says which node and why (it exited:
+with its last log lines; it made no progress; it did not match). Once the monitor's inputs have matched the
+plant's publishers (its ``/diagnostics`` summary says so) and
 this command's own subscriptions have matched, the plant is unpaused (``paused:=false`` over its parameter
 service): nothing of the walk is published before the monitor and the recorder listen. Then it waits for
 N steps on ``exo/energy`` (wall-clock deadline ``--timeout``), stops the plant, the brake logic and the
@@ -64,7 +69,9 @@ from exo_nodes.runtime.processes import Child, spawn, stop
 DEBOUNCE = 0.002  # s: the brake logic's debounce for the simulated contacts (module docstring)
 DOMAINS = range(201, 233)  # outside the tests' 100-200; Fast DDS accepts up to 232
 STOP_TIMEOUT = 5.0  # s after SIGINT before SIGTERM, and after SIGTERM before SIGKILL
-READY_TIMEOUT = 30.0  # s of wall time for the nodes to start and match
+STALL_TIMEOUT = 60.0  # s: default --ready-timeout, a starting node without a log line or CPU time has failed
+READY_LIMIT = 600.0  # s: the longest start-up of a node, however it progresses
+DISCOVERY_TIMEOUT = 30.0  # s from every node ready to the monitor and this command matching the plant
 #: The plant's standing time before the first step (its default 1 s leaves the brake logic's restart
 #: recovery, 0.5 s of consistent contacts, little margin when the nodes start under load); a --params
 #: file may change it. Standing costs no energy; the reference closed loop stands as long.
@@ -91,6 +98,9 @@ def add_parsers(sub: Any) -> None:
                    help="simulated seconds per wall second, or 'max' (default 1)")
     p.add_argument("--timeout", type=float, default=None, metavar="S",
                    help="wall-clock deadline for the walk, s (default 30 + 3 s per step)")
+    p.add_argument("--ready-timeout", type=float, default=STALL_TIMEOUT, metavar="S",
+                   help="give up on a starting node that shows no progress (no log line, no CPU time) for "
+                   f"S s (default {STALL_TIMEOUT:g})")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of the table")
     p.set_defaults(func=cmd_launch)
 
@@ -115,6 +125,7 @@ class Options:
     real_time_factor: str
     timeout: float
     json: bool
+    ready_timeout: float = STALL_TIMEOUT
 
 
 def options_of(args: argparse.Namespace) -> Options:
@@ -139,11 +150,14 @@ def options_of(args: argparse.Namespace) -> Options:
     timeout = 30.0 + 3.0 * args.steps if args.timeout is None else args.timeout
     if not (math.isfinite(timeout) and timeout > 0.0):
         raise LaunchInputError(f"--timeout must be a positive number of seconds, got {args.timeout}.")
+    ready = args.ready_timeout
+    if not (math.isfinite(ready) and ready > 0.0):
+        raise LaunchInputError(f"--ready-timeout must be a positive number of seconds, got {ready}.")
     brakes = load_brakes(args.brakes) if args.brakes is not None else None
     if brakes is not None and delay is not None:
         brakes = replace(brakes, engage_delay=delay)
     return Options(args.steps, not args.no_exo, bag, brakes, args.brake_delay, params, rtf, timeout,
-                   args.json)
+                   args.json, ready)
 
 
 def node_parameters(path: Path | None, node: str) -> dict[str, Any]:
@@ -236,6 +250,7 @@ class Seen:
     fall: str | None = None
     plant_summary: str = ""
     brake_faults: list[str] = field(default_factory=list)  # "<fault> at <t> s: <reason>", restarts excluded
+    startup: dict[str, float] = field(default_factory=dict)  # node -> s from its start to its "ready"
 
 
 class Watcher:
@@ -305,6 +320,15 @@ class Watcher:
                         for t in ("joint_states", "double_support"))
         return heard and self.energy.get_publisher_count() >= 1
 
+    def matching(self) -> str:
+        """What has matched so far, for a give-up message."""
+        with self.lock:
+            m = dict(self.seen.monitor)
+        heard = ", ".join(f"/exo/{t} from {m.get(f'publishers./exo/{t}', '?')}"
+                          for t in ("joint_states", "double_support"))
+        return (f"the energy monitor hears {heard} publishers" if m else "no summary from the energy monitor"
+                ) + f"; this command hears {self.energy.get_publisher_count()} on {self.energy.topic_name}"
+
     def unpause(self, node: str = "/plant", timeout: float = 10.0) -> str | None:
         """``paused:=false`` on ``node``; None on success, else why not."""
         from rcl_interfaces.srv import SetParameters
@@ -359,6 +383,32 @@ def stop_all(procs: list[Child]) -> list[str]:
                        if r.returncode not in (0, None)]
 
 
+def wait_started(procs: dict[str, Child], stall: float, say: Callable[..., None]) -> dict[str, float]:
+    """Wait until every node has logged that it is ready, showing each status line it logs (``say``);
+    returns the seconds each took. NodeExited if one exits, StartFailed (naming the node and why) if one
+    makes no progress for ``stall`` s or is not ready after :data:`READY_LIMIT` s
+    (``exo_nodes.runtime.startup.StartWatch``)."""
+    from exo_nodes.runtime.startup import StartWatch
+
+    watch = StartWatch(procs, stall=stall, limit=READY_LIMIT)
+    while True:
+        for name, status in watch.poll():
+            say(f"exo launch: {name}: {status}")
+        if watch.all_ready():
+            return watch.ready_after()
+        for name, p in procs.items():
+            if p.popen.poll() is not None:
+                raise NodeExited(p, f" while starting (last status: {watch.nodes[name].status})")
+        why = watch.problem()
+        if why is not None:
+            raise StartFailed(why)
+        time.sleep(0.1)
+
+
+class StartFailed(TimeoutError):
+    """A node did not get ready (the message names it and says why)."""
+
+
 def wait_until(predicate: Callable[[], Any], deadline: float, procs: dict[str, Child]) -> Any:
     """Poll ``predicate`` until truthy (returned) or the deadline (None); RuntimeError if a node exits."""
     while time.monotonic() < deadline:
@@ -373,8 +423,10 @@ def wait_until(predicate: Callable[[], Any], deadline: float, procs: dict[str, C
 
 
 class NodeExited(RuntimeError):
-    def __init__(self, proc: Child) -> None:
-        super().__init__(f"{proc.name} exited with status {proc.popen.returncode}")
+    """A node process ended before it was stopped (``when``: appended to the message)."""
+
+    def __init__(self, proc: Child, when: str = "") -> None:
+        super().__init__(f"{proc.name} exited with status {proc.popen.returncode}{when}")
         self.proc = proc
 
 
@@ -425,6 +477,7 @@ def cmd_launch(args: argparse.Namespace) -> int:
     os.environ.pop("ROS_STATIC_PEERS", None)
     os.environ.setdefault("HOME", tempfile.mkdtemp(prefix="exo-launch-home-"))
     os.environ["PYTHONUNBUFFERED"] = "1"
+    env = node_env()
     log_dir = Path(tempfile.mkdtemp(prefix="exo-launch-"))
     case = "exo" if opts.exo else "alone"
     say = (lambda *a, **k: None) if opts.json else print
@@ -436,10 +489,24 @@ def cmd_launch(args: argparse.Namespace) -> int:
             "the walker falls: the trailing knee is freed too late to push off")
     previous = signal.signal(signal.SIGTERM, _terminate)
     try:
-        procs = start(node_commands(opts), dict(os.environ), log_dir)
+        procs = start(node_commands(opts), env, log_dir)
         return run(opts, procs, log_dir)
     finally:
         signal.signal(signal.SIGTERM, previous)
+
+
+def node_env() -> dict[str, str]:
+    """The nodes' environment: this process's, with the log format the start-up watch reads, and the same
+    copy of ``exo_nodes`` (and so the same Numba cache) as this command, whatever the working directory
+    (``exo_nodes.runtime.startup.node_environment``)."""
+    import site
+
+    import exo_nodes
+    from exo_nodes.runtime.startup import node_environment
+
+    root = str(Path(exo_nodes.__file__).resolve().parents[1])
+    sites = [str(Path(d).resolve()) for d in [*site.getsitepackages(), site.getusersitepackages()]]
+    return node_environment(os.environ, root, sites)
 
 
 def run(opts: Options, procs: dict[str, Child], log_dir: Path) -> int:
@@ -452,10 +519,14 @@ def run(opts: Options, procs: dict[str, Child], log_dir: Path) -> int:
     order = [procs[n] for n in ("plant", "brake_logic", "planner") if n in procs]
     outcome, why = "ok", ""
     t0 = time.monotonic()
+    say = (lambda *a, **k: None) if opts.json else print
     try:
         try:
-            if not wait_until(watcher.inputs_matched, t0 + READY_TIMEOUT, procs):
-                raise TimeoutError(f"the nodes did not match within {READY_TIMEOUT:g} s")
+            watcher.seen.startup = wait_started(procs, opts.ready_timeout, say)
+            say(f"exo launch: every node ready after {time.monotonic() - t0:.1f} s; waiting for discovery")
+            if not wait_until(watcher.inputs_matched, time.monotonic() + DISCOVERY_TIMEOUT, procs):
+                raise TimeoutError(f"every node was ready, but the graph did not match within "
+                                   f"{DISCOVERY_TIMEOUT:g} s: {watcher.matching()}")
             time.sleep(0.5)  # the recorder's discovery of the remaining topics (one period = 0.25 s)
             problem = watcher.unpause()
             if problem:
@@ -480,6 +551,7 @@ def run(opts: Options, procs: dict[str, Child], log_dir: Path) -> int:
             outcome, why, wall = "node", str(exc), time.monotonic() - t0
         problems = stop_all(order)
         problems += stop_all([procs["energy_monitor"]])
+        problems = [p for p in problems if not why.startswith(p)]  # a node's exit already is the reason
     except KeyboardInterrupt:
         stop_all(order)
         stop_all([procs["energy_monitor"]])
@@ -509,7 +581,7 @@ def report(opts: Options, seen: Seen, outcome: str, why: str, wall: float, probl
     monitor = {k: v for k, v in seen.monitor.items() if not k.startswith("publishers.")}
     doc: dict[str, Any] = {"case": "exo" if opts.exo else "alone", "outcome": outcome, "reason": why or None,
                            "steps": rows, "W_mean": _num(mean), "wall_time": wall, "problems": problems,
-                           "brake_faults": seen.brake_faults,
+                           "brake_faults": seen.brake_faults, "startup": seen.startup,
                            "monitor": monitor, "bag": str(opts.bag) if opts.bag else None,
                            "logs": str(log_dir)}
     if ref is not None:

@@ -2,9 +2,11 @@
 
 Compiles (or loads from the cache) each kernel group of ``exo_core.kernels`` and prints one line per group:
 what it holds, how many kernels were compiled or loaded, and how long it took; then where the cache is.
-``make venv`` runs it once per install (a reinstall rewrites the sources, which invalidates the cache).
-Cold: ~20-45 s on 2 cores; warm: about a second. With the cache warm, ``exo solve`` and the nodes of
-``exo launch`` compile nothing. ``--check``: exit 1 if anything had to be compiled (the cache was cold).
+``make venv`` runs it after each install of the project (a fresh one compiles everything; after an edit of a
+kernel module, that module's kernels). Cold: ~35-45 s on 2 cores; warm: about a second. With the cache warm,
+``exo solve`` and the nodes of ``exo launch`` compile nothing. The cache belongs to the copy of the package
+this command imports (the installed one for ``.venv/bin/exo``) and to ``$NUMBA_CACHE_DIR`` if set.
+``--check``: exit 1 if anything had to be compiled (the cache was cold).
 """
 
 from __future__ import annotations

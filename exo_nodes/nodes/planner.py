@@ -30,6 +30,7 @@ from exo_nodes.interfaces import walk as wi
 from exo_nodes.interfaces.walk_msgs import ds_msg, proposed, reference_msg
 from exo_nodes.runtime.lifecycle import run_node
 from exo_nodes.runtime.parameters import config_from_node, declare_config
+from exo_nodes.runtime.startup import load_kernels
 
 TABLES = (GaitRequest, PlannerOptions)
 NAMES = {f.name for table in TABLES for f in dataclasses.fields(table)}
@@ -43,6 +44,7 @@ class Planner(Node):
         self.reference = self.create_publisher(JointTrajectory, wi.REFERENCE_TOPIC, wi.LATCHED_QOS)
         self.ds_plan = self.create_publisher(JointTrajectory, wi.DS_PLAN_TOPIC, wi.LATCHED_QOS)
         self.planner = GaitPlanner()
+        load_kernels(self.get_logger().info, "flow", "double-support")  # status lines (exo launch)
         self.pending: tuple[GaitResult, float] | None = self.solve(config_from_node(self, GaitRequest),
                                                                   config_from_node(self, PlannerOptions))
         self.on_changed([])

@@ -52,6 +52,7 @@ from exo_nodes.interfaces import walk as wi
 from exo_nodes.interfaces import walk_msgs as m
 from exo_nodes.runtime.lifecycle import run_node
 from exo_nodes.runtime.parameters import config_from_node, declare_config
+from exo_nodes.runtime.startup import load_kernels
 
 TABLES = (GaitRequest, PlantConfig, PlantRunConfig)
 NAMES = {leaf.name for table in TABLES for leaf in leaves(table)}
@@ -73,6 +74,7 @@ class PlantNode(Node):
         self.run = config_from_node(self, PlantRunConfig)
         os.nice(self.run.nice)
         self.planner = GaitPlanner()
+        load_kernels(self.get_logger().info, "flow", "double-support", "plant")  # status lines (exo launch)
         solver, self.plan = self.planner.solve(self.request, config.friction)
         self.sim = LockstepPlant(Plant(solver, self.plan, config), self.run)
         self.pacer, self.status = Pacer(self.run.real_time_factor), self.get_fully_qualified_name()[1:]

@@ -12,7 +12,9 @@ A node module ends with::
 ``KeyboardInterrupt``/``ExternalShutdownException``, ``destroy_node()``, ``rclpy.try_shutdown()``) plus what a
 brake controller needs on top: Python signal handlers that keep the context valid, the node's
 :meth:`ExoLifecycleNode.on_halt` at once on a signal (main thread) or a callback error (executor thread),
-then ``on_exit``, the lifecycle ``shutdown`` transition and a short flush. Exit status 0 after a signal,
+then ``on_exit``, the lifecycle ``shutdown`` transition and a short flush; a signal while the node is still
+being constructed (solving, compiling kernels) leaves at once (``exo_nodes.runtime.startup``), and once it
+spins it logs ``ready (start-up X s)``. Exit status 0 after a signal,
 1 after an exception in a callback, 2 for a bad start-up parameter (one line on stderr).
 :class:`ExoLifecycleNode` refuses unavailable lifecycle transitions with a reply instead of dying, and
 logs failing transition callbacks. Executors: ``"single"`` (``SingleThreadedExecutor``, the default) or
@@ -50,6 +52,7 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 
 from exo_core.common.errors import ExoError
+from exo_nodes.runtime import startup
 from exo_nodes.runtime.parameters import undeclared_overrides
 
 AUTOSTART = "autostart"
@@ -175,6 +178,7 @@ class _Stop:
 
     def __init__(self) -> None:
         self.event = threading.Event()
+        self.starting = True  # until the node is constructed: a signal raises startup.Interrupted
         self.requested = False
         self.reason = "shutdown"
         self.error: BaseException | None = None
@@ -184,12 +188,17 @@ class _Stop:
         os.set_blocking(self._write, False)
 
     def handler(self, signum: int, frame: FrameType | None) -> None:
-        if self.requested:  # second signal: the cleanup hangs, leave now
+        if self.requested:
+            if self.starting:  # the start-up is already being left (a repeated signal: the same request)
+                return
+            # second signal: the cleanup hangs, leave now
             os.write(2, f"{signal.Signals(signum).name} again: exiting without cleanup\n".encode())
             os._exit(128 + signum)
         self.since = time.monotonic()
         self.reason = signal.Signals(signum).name
         self.requested = True
+        if self.starting:  # in the node's constructor (solving, compiling): leave it (startup.interrupt)
+            startup.interrupt(self.reason)
         self._wake()
 
     def ended(self, error: BaseException | None) -> bool:
@@ -307,8 +316,8 @@ def run_node(node_factory: Callable[[], Node], args: list[str] | None = None,
 
     ``args``: the command line (``None``: ``sys.argv``), ROS arguments after ``--ros-args``.
     ``executor``: ``"single"`` (``SingleThreadedExecutor``) or ``"events"`` (``EventsExecutor``, see the
-    module docstring). Status 0 after a signal, 1 after an exception in a callback, 2 for a bad start-up
-    parameter.
+    module docstring). Status 0 after a signal (one during the node's constructor leaves it at once), 1
+    after an exception in a callback, 2 for a bad start-up parameter.
     """
     if executor not in EXECUTORS:  # a programming error: raise before anything starts
         raise ValueError(f"executor must be one of: {', '.join(EXECUTORS)}, got {executor!r}.")
@@ -317,18 +326,25 @@ def run_node(node_factory: Callable[[], Node], args: list[str] | None = None,
     except ValueError as exc:
         print(f"{sys.argv[0] if args is None else args[0]}: error: {exc}", file=sys.stderr)
         return 2
-    stop = _Stop()
-    # Handlers first: a signal during start-up then stops the node as soon as it runs.
+    t0, stop = time.monotonic(), _Stop()
+    # Handlers first: a signal while the node is constructed leaves at once (startup.Interrupted), one
+    # after it stops the node as soon as it runs.
     previous = {s: signal.signal(s, stop.handler) for s in (signal.SIGINT, signal.SIGTERM)}
     faulthandler.register(STACKS_SIGNAL, all_threads=True)  # no GIL needed: works in any hang
     node: Node | None = None
     try:
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
         try:
+            rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
             node = node_factory()
+            stop.starting = False
+            startup.done()
         except ExoError as exc:
             print(f"{sys.argv[0] if args is None else args[0]}: error: {exc}", file=sys.stderr)
             return 2
+        except startup.Interrupted as exc:
+            print(f"{sys.argv[0] if args is None else args[0]}: {exc.signal} while starting (constructing "
+                  "the node): exiting", file=sys.stderr)
+            return 0
         if kind != executor:
             node.get_logger().info(f"{EXECUTOR_ENV}={kind}: on the {kind} executor instead of {executor}")
         autostart(node)
@@ -340,6 +356,7 @@ def run_node(node_factory: Callable[[], Node], args: list[str] | None = None,
         spinner.add_node(node)
         thread = threading.Thread(target=_spin, args=(spinner, node, stop, kind), name="spin", daemon=True)
         thread.start()
+        node.get_logger().info(f"{startup.READY} (start-up {time.monotonic() - t0:.1f} s)")  # for launchers
         stop.wait()
         # a cleanup stuck in rclpy or the middleware (seen once: the energy monitor after its on_exit, not
         # answering SIGTERM) says where: faulthandler's own thread needs no GIL
@@ -356,6 +373,8 @@ def run_node(node_factory: Callable[[], Node], args: list[str] | None = None,
             raise stop.error
         return 0
     finally:
+        stop.starting = False
+        startup.done()
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

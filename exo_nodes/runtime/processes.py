@@ -9,7 +9,9 @@ followed by a wait, all processes at once, and reports per process what was sent
     report.clean  # exit status 0 after the first signal, no traceback in the output
 
 A node prints every thread's stack on SIGUSR1 (``exo_nodes.runtime.lifecycle``), so a stop sequence that
-sends it before SIGKILL reports where a hung process was.
+sends it before SIGKILL reports where a hung process was. A node answers SIGINT/SIGTERM from the moment its
+package is imported (``exo_nodes.runtime.startup``), ~0.1 s after it was started: :func:`stop` sends a
+child younger than :data:`SETTLE` s its first signal once it catches SIGTERM (or at that age).
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 _PR_SET_PDEATHSIG = 1
+SETTLE = 1.0  # s: the age below which a child not yet catching SIGTERM gets its first signal later
 
 
 @dataclass
@@ -35,10 +38,21 @@ class Child:
     popen: subprocess.Popen[bytes]
     log: Path
     err_log: Path | None = None
+    started: float = field(default_factory=time.monotonic)  # time.monotonic() at the start
 
     @property
     def pid(self) -> int:
         return self.popen.pid
+
+    def catches(self, sig: signal.Signals) -> bool:
+        """True if the process has a handler for ``sig`` (``SigCgt`` in /proc; False if it is gone)."""
+        try:
+            status = Path(f"/proc/{self.pid}/status").read_text()
+        except OSError:
+            return False
+        caught = [line.split()[1] for line in status.splitlines() if line.startswith("SigCgt:")]
+        mask = int(caught[0], 16) if caught else 0
+        return bool(mask >> (sig - 1) & 1)
 
     def alive(self) -> bool:
         return self.popen.poll() is None
@@ -108,6 +122,9 @@ def stop(children: Sequence[Child], steps: Sequence[tuple[signal.Signals, float]
     wait up to ``wait`` s for them to exit. Never raises for a misbehaving child; one report per child."""
     t0 = time.monotonic()
     sent: dict[int, list[str]] = {id(c): [] for c in children}
+    for c in children:  # a child still in the interpreter's own start-up would die of the first signal
+        while c.alive() and time.monotonic() - c.started < SETTLE and not c.catches(signal.SIGTERM):
+            time.sleep(0.01)
     for sig, wait in steps:
         alive = [c for c in children if c.alive()]
         if not alive:
