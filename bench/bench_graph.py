@@ -11,12 +11,13 @@ the cores busy over that window (CPU seconds per wall second), and the graph's t
 Baseline in the same run: every node on rclpy's ``SingleThreadedExecutor`` (``EXO_EXECUTOR=single``),
 against the shipped choice (the planner, brake logic and energy monitor on the ``EventsExecutor``),
 interleaved ``--repeat`` times with a walk of the biped alone (shipped executors, no brake node: no
-lockstep); medians and the ratio. Each run also prints the monitor's missed joint states, the mean W
-(the two executors must walk the same energies: the executor changes no number), the real-time
-factor the plant reached (it runs in lockstep with the brake logic, so a slow graph walks slower than
-real time), its lockstep waits (wall time; how many ended at their timeout: the ``release_sync``
-waits after each tick while the tick of the trailing knee's release is not known go unanswered by
-design, exo_core/sim/lockstep.py; the slowest answer) and its tether holds.
+lockstep) and with the shipped exoskeleton graph asked for ``--fast`` real-time factors (default 2 and
+4: the highest factor the graph sustains); medians and the ratio. Each run also prints the monitor's
+missed joint states, the mean W (every exoskeleton walk must walk the same energies: neither the
+executor nor the pace changes a number), the real-time factor the plant reached (it runs in lockstep
+with the brake logic, so a slow graph walks slower than real time), and its lockstep: ticks that
+waited for the brake logic's acknowledgement, the wall time they waited, the slowest, and whether the
+lockstep was released (the brake logic taken as gone: never, in a good run).
 
 Run: ``.venv/bin/python bench/bench_graph.py [--steps N] [--repeat N]`` (the installed package is what
 the launcher's node processes run; reinstall after changing exo_nodes).
@@ -42,8 +43,8 @@ from exo_core.bag.reader import open_bag
 
 ROOT = Path(__file__).resolve().parents[1]
 NODES = ("plant", "brake_logic", "planner", "energy_monitor")
-CASES = ("shipped", "single", "alone")
-PATTERN = re.compile(r"exo_nodes[./](\w+)")
+CASES = ("shipped", "single", "alone")  # at real-time factor 1; then "shipped" at each --fast factor
+PATTERN = re.compile(r"exo_nodes[./](?:nodes\.)?(\w+)")
 TICK = os.sysconf("SC_CLK_TCK")
 
 
@@ -56,10 +57,11 @@ class Run:
     received: int
     w_mean: float
     rtf: float  # the walk's real-time factor, as the plant reports it (nan: not found)
-    waiting: float  # s of wall time the plant waited for the brake logic's answers (lockstep)
-    held: float  # s of wall time the tether held the plant (it ran max_lead ahead of the brake logic)
-    unanswered: int  # lockstep waits that ended at their timeout (release_sync while the tick is learned)
-    slowest: float  # s: the slowest answered lockstep wait
+    waiting: float  # s of wall time the plant waited for the brake logic's acknowledgements (lockstep)
+    waits: int  # ticks that waited for their acknowledgement
+    slowest: float  # s: the slowest acknowledgement
+    released: bool  # the lockstep was released (the brake logic taken as gone)
+    asked: float = 1.0  # the real-time factor asked for
 
 
 def cpu_seconds() -> dict[str, float]:
@@ -79,14 +81,15 @@ def cpu_seconds() -> dict[str, float]:
     return out
 
 
-def one(executor: str, steps: int, period: float, busy: float, domain: int) -> Run:
+def one(executor: str, steps: int, period: float, busy: float, domain: int, asked: float = 1.0) -> Run:
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
     env.pop("EXO_EXECUTOR", None)
     if executor == "single":
         env["EXO_EXECUTOR"] = "single"
     with tempfile.TemporaryDirectory(prefix="bench-graph-") as tmp:
         cmd = [sys.executable, "-m", "exo_cli.main", "launch", "--json", "--steps", str(steps),
-               "--bag", str(Path(tmp) / "bag"), *(["--no-exo"] if executor == "alone" else [])]
+               "--bag", str(Path(tmp) / "bag"), "--real-time-factor", f"{asked:g}",
+               *(["--no-exo"] if executor == "alone" else [])]
         proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
                                 text=True)
         history: list[tuple[float, dict[str, float]]] = []
@@ -124,9 +127,8 @@ def one(executor: str, steps: int, period: float, busy: float, domain: int) -> R
     return Run(executor, cores, tb - ta, int(mon.get("missed_joint_states", -1)),
                int(mon.get("joint_states", -1)), float(doc["W_mean"]),
                summary.get("real_time_factor", math.nan), summary.get("wall_waiting", math.nan),
-               summary.get("tether.held", 0.0),
-               int(summary.get("timeouts.release", 0) + summary.get("timeouts.touchdown", 0)),
-               max(summary.get("slowest.release", 0.0), summary.get("slowest.touchdown", 0.0)))
+               int(summary.get("lockstep.waits", 0)), summary.get("lockstep.slowest", 0.0),
+               summary.get("lockstep.released", 0.0) == 1.0, asked)
 
 
 def plant_summary(bag: Path) -> dict[str, float]:
@@ -138,7 +140,7 @@ def plant_summary(bag: Path) -> dict[str, float]:
                 if st.name.endswith("plant: summary"):
                     for kv in st.values:
                         try:
-                            out[kv.key] = float(kv.value)
+                            out[kv.key] = float({"True": 1.0, "False": 0.0}.get(kv.value, kv.value))
                         except ValueError:
                             pass
     return out
@@ -149,26 +151,29 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=16, help="steps per walk (default 16: ~7 s of walking)")
     ap.add_argument("--repeat", type=int, default=3, help="walks per executor, interleaved (default 3)")
     ap.add_argument("--period", type=float, default=0.25, help="sampling period, s (default 0.25)")
+    ap.add_argument("--fast", type=float, nargs="*", default=[2.0, 4.0],
+                    help="real-time factors asked of the exoskeleton graph besides 1 (default 2 4)")
     ap.add_argument("--busy", type=float, default=0.2,
                     help="plant and monitor CPU rate that marks the walk, cores (default 0.2)")
     args = ap.parse_args()
     runs: list[Run] = []
     print(f"load average before: {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
+    plan = [(ex, 1.0) for ex in CASES] + [("shipped", f) for f in args.fast]
     for k in range(args.repeat):
-        for j, ex in enumerate(CASES):
-            r = one(ex, args.steps, args.period, args.busy, 150 + 3 * k + j)
+        for j, (ex, asked) in enumerate(plan):
+            r = one(ex, args.steps, args.period, args.busy, 150 + len(plan) * k + j, asked)
             runs.append(r)
             per_node = "  ".join(f"{n} {c:.2f}" for n, c in r.cores.items())
-            print(f"  {ex:8s} window {r.window:4.1f} s  {per_node}  total {sum(r.cores.values()):.2f}  "
-                  f"missed {r.missed}/{r.received}  W {r.w_mean:.4f} J  real-time factor {r.rtf:.2f} "
-                  f"(lockstep waits {r.waiting:.2f} s, {r.unanswered} ended unanswered, slowest answer "
-                  f"{r.slowest * 1e3:.1f} ms; tether {r.held:.2f} s)", flush=True)
+            print(f"  {ex:8s} x{asked:<3g} window {r.window:4.1f} s  {per_node}  total "
+                  f"{sum(r.cores.values()):.2f}  missed {r.missed}/{r.received}  W {r.w_mean:.4f} J  "
+                  f"real-time factor {r.rtf:.2f} (lockstep: {r.waits} ticks waited {r.waiting:.2f} s, "
+                  f"slowest {r.slowest * 1e3:.1f} ms{', RELEASED' if r.released else ''})", flush=True)
     print(f"load average after: {os.getloadavg()[0]:.2f}")
     print(f"\nmedian cores busy over the walk, {args.repeat} walks each ({args.steps} steps):")
     print(f"{'node':16s} {'shipped':>8s} {'single':>8s} {'ratio':>6s} {'alone':>8s}")
 
-    def med(ex: str, value: Callable[[Run], float]) -> float:
-        vals = [value(r) for r in runs if r.executor == ex]
+    def med(ex: str, value: Callable[[Run], float], asked: float = 1.0) -> float:
+        vals = [value(r) for r in runs if r.executor == ex and r.asked == asked]
         return statistics.median(vals) if vals else math.nan
 
     for n in (*NODES, "total", "real-time factor"):
@@ -178,8 +183,12 @@ def main() -> None:
         m = {ex: med(ex, value) for ex in CASES}
         print(f"{n:16s} {m['shipped']:8.2f} {m['single']:8.2f} {m['shipped'] / m['single']:6.2f} "
               f"{m['alone']:8.2f}")
-    print("(real-time factor: the plant's over the whole walk, waits included; it waits for the brake "
-          "logic's answer at each contact)")
+    print("(real-time factor: the plant's over the whole walk, waits included; with the exoskeleton every "
+          "tick waits for the brake logic's acknowledgement)")
+    for f in args.fast:
+        rtf = med("shipped", lambda r: r.rtf, f)
+        missed = max((r.missed for r in runs if r.asked == f), default=-1)
+        print(f"asked {f:g}: reached {rtf:.2f} (median), missed at most {missed} joint states")
     ws = {round(r.w_mean, 6) for r in runs if r.executor != "alone"}
     print(f"mean W per step in every exoskeleton walk: {', '.join(f'{w:.6f}' for w in sorted(ws))} J"
           + (" (identical)" if len(ws) == 1 else " (differ: see the missed messages)"))

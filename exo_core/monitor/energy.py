@@ -63,7 +63,7 @@ from exo_core.common.types import JOINT_NAMES, Leg
 from exo_core.dynamics.double_support import joint_energy
 from exo_core.model.biped import Array
 from exo_core.monitor.references import by_name
-from exo_core.sim.lockstep import LockstepPlant, PlantRunConfig
+from exo_core.sim.lockstep import LockstepPlant, PlantRunConfig, sim_ns
 from exo_core.sim.plant import AppliedDS, Plant, PlantEvent, PlantSample, StepRecord
 
 #: Work on the non-stance ankle above this fraction of a segment's work: the stance changed inside it.
@@ -447,12 +447,11 @@ def published_walk(plant: Plant, brakes: BrakeConfig, steps: int) -> PublishedWa
         feed.extend(completed)
         loads = tuple(FootSample(leg, plant.time, load=smp.ground[leg][1]) for leg in Leg)
         state, commands, _ = brake_step(state, Inputs(plant.time, loads), brakes)
-        for leg in Leg:
-            sim.command(leg, commands.brake(leg) is Brake.LOCKED, 0.0)
+        sim.acknowledge(sim_ns(plant.time), {leg: commands.brake(leg) is Brake.LOCKED for leg in Leg}, 0.0)
 
     publish([])
     while sim.running:
-        tick = sim.tick(0.0)
+        tick = sim.tick()
         events.extend(tick.events)
         publish(tick.records)
     return PublishedWalk(feed, events, list(plant.steps), plant.fallen)

@@ -25,12 +25,16 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Header
 
 from exo_core.brake.machine import Brake, BrakeState, Commands, Event, EventKind, Fault, FootSample, Phase
 from exo_core.common.types import Leg
 
 PHASE_TOPIC = "exo/brake_state"
+ACK_TOPIC = "exo/brake_ack"
+#: Joint names of the acknowledgement (:func:`ack_msg`), left then right.
+ACK_NAMES = ("left_knee_brake", "right_knee_brake")
 DIAGNOSTICS_TOPIC = "/diagnostics"
 HARDWARE_ID = "exo_knee_brakes"
 EVENT, SUMMARY = "event", "summary"  # the two kinds of status, after "<node>: " in DiagnosticStatus.name
@@ -46,6 +50,10 @@ CONTACT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=
 # Brake commands and phase: latched, so a late joiner (a brake driver restarting) gets the current command.
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# Acknowledgement: reliable (a lost one would stall a lockstep simulator until its timeout), volatile (an
+# old one means nothing to a late joiner), a few deep.
+ACK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.VOLATILE)
 # Heartbeat: every knee's command repeated every heartbeat_period and at once on change
 # (exo_core.brake.watchdog).
 # Best effort, depth 1: a late retransmission of an old command is worse than a lost one (the driver's
@@ -119,6 +127,24 @@ def wrench_msg(load: float, stamp: int, frame_id: str) -> WrenchStamped:
 def brake_msg(brake: Brake) -> Bool:
     """true = locked."""
     return Bool(data=brake is Brake.LOCKED)
+
+
+def ack_msg(stamp: int, commands: Commands, msg: JointState | None = None) -> JointState:
+    """``exo/brake_ack``: every input handled up to ``stamp`` (ns, header.stamp), and the commands in force
+    after it: name :data:`ACK_NAMES`, position 1.0 locked / 0.0 free (a brake as a digital joint
+    interface, as ros2_control exposes one). ``msg``: a message to fill in and return (no allocation)."""
+    if msg is None:
+        msg = JointState(name=list(ACK_NAMES))
+    msg.header.stamp = time_msg(stamp)
+    msg.position = [float(commands.left is Brake.LOCKED), float(commands.right is Brake.LOCKED)]
+    return msg
+
+
+def ack_of(msg: JointState) -> tuple[int, dict[Leg, bool]]:
+    """The stamp (ns) and the commands (True: locked) an :func:`ack_msg` carries."""
+    locked = dict(zip(msg.name, msg.position, strict=True))
+    return stamp_ns(msg.header.stamp), {leg: locked[name] >= 0.5 for leg, name in zip(Leg, ACK_NAMES,
+                                                                                        strict=True)}
 
 
 def brake_of(msg: Bool) -> Brake:

@@ -30,7 +30,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from exo_core.common.types import Leg
 from exo_core.docs import leaves
 from exo_core.monitor.references import DSPoint, ReferenceSamples, stick_segments
-from exo_core.sim.lockstep import LockstepPlant, Tether
+from exo_core.sim.lockstep import LockstepPlant, sim_ns
 from exo_core.sim.plant import PlantEvent, PlantEventKind, PlantSample, StepRecord
 from exo_nodes.interfaces.brake import stamp_ns, time_msg
 from exo_nodes.interfaces.walk import JOINT_NAMES
@@ -44,8 +44,8 @@ _COLORS = {"left": ColorRGBA(r=0.2, g=0.4, b=1.0, a=1.0), "right": ColorRGBA(r=1
 
 
 def sim_time(t: float) -> Time:
-    """Simulated seconds as a ROS time (whole nanoseconds)."""
-    return time_msg(round(t * 1e9))
+    """Simulated seconds as a ROS time (whole nanoseconds: :func:`exo_core.sim.lockstep.sim_ns`)."""
+    return time_msg(sim_ns(t))
 
 
 def duration(t: float) -> Duration:
@@ -151,22 +151,19 @@ def step_status(node: str, r: StepRecord) -> DiagnosticStatus:
                                     f"W_ds {r.W_ds:.2f} J, W {r.W:.2f} J", values=_values(values))
 
 
-def summary_status(node: str, sim: LockstepPlant, started: bool, wall: float,
-                   tether: Tether | None = None) -> DiagnosticStatus:
+def summary_status(node: str, sim: LockstepPlant, started: bool, wall: float) -> DiagnosticStatus:
     """The plant's progress: state (ERROR after a fall), simulated time, steps, the real-time factor over
-    ``wall`` s of walking (waits included), the lockstep waits (answered, timed out, slowest answer) and
-    the tether's holds (count, wall time) and whether it was released (the brake logic gone)."""
+    ``wall`` s of walking (waits included), and the lockstep: ticks that waited for their
+    acknowledgement, the wall time spent waiting, the slowest acknowledgement, and whether the brake logic
+    was taken as gone (``lockstep.released``)."""
     p, st = sim.plant, sim.stats
     rtf = p.time / wall if wall > 0 else 0.0
     state = (f"fell: {p.fallen}" if p.fallen else f"walked {len(p.steps)} steps" if sim.finished
              else "walking" if started else "waiting to start")
     values: dict[str, Any] = {"time": p.time, "steps": len(p.steps), "real_time_factor": rtf,
-                              "wall_walking": wall, "wall_waiting": st.waited, "fallen": p.fallen or ""}
-    for what, table in (("answered", st.answered), ("timeouts", st.timeouts), ("slowest", st.slowest)):
-        values.update({f"{what}.{k}": v for k, v in table.items()})
-    if tether is not None:
-        values.update({"tether.holds": tether.held[0], "tether.held": tether.held[1],
-                       "tether.released": tether.released is not None})
+                              "wall_walking": wall, "wall_waiting": st.waited, "fallen": p.fallen or "",
+                              "lockstep": sim.plant.exo and sim.config.lockstep, "lockstep.waits": st.waits,
+                              "lockstep.slowest": st.slowest, "lockstep.released": st.released is not None}
     return DiagnosticStatus(level=DiagnosticStatus.ERROR if p.fallen else DiagnosticStatus.OK,
                             name=f"{node}: summary", hardware_id=HARDWARE_ID, values=_values(values),
                             message=f"{state} at t = {p.time:.3f} s (real-time factor {rtf:.2f})")

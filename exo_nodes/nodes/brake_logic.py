@@ -2,9 +2,11 @@
 msgs_doc/brake_logic.md).
 
 Every contact message is one core ``step``; a timer at ``stale_timeout / 2`` ticks the staleness check.
-Commands go out latched on change and on the heartbeat topics (on change and every ``heartbeat_period``
-of the steady clock, in every state: ``exo_core.brake.watchdog``), every core event on ``/diagnostics``, and a
-summary once a second.
+After a foot-load step, once both feet have been handled up to a newer stamp than before, the
+acknowledgement (``exo/brake_ack``: that stamp and the commands in force) goes out, after the commands: a
+lockstep simulator (the plant) runs its next tick on it. Commands go out latched on change and on the
+heartbeat topics (on change and every ``heartbeat_period`` of the steady clock, in every state:
+``exo_core.brake.watchdog``), every core event on ``/diagnostics``, and a summary once a second.
 
 Hot path (contact message -> brake command, bench/bench_brake.py): the brake commands are published
 first, straight from the callback; the phase and the step's /diagnostics events are *reported*
@@ -31,6 +33,7 @@ from geometry_msgs.msg import WrenchStamped
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, String
 
 from exo_core.brake import machine as core
@@ -75,6 +78,10 @@ class BrakeLogic(ExoLifecycleNode):
         self.heartbeats = {leg: self.create_publisher(Bool, bi.heartbeat_topic(leg), bi.HEARTBEAT_QOS)
                            for leg in Leg}
         self.phase = self.create_publisher(String, bi.PHASE_TOPIC, bi.LATCHED_QOS)
+        self.ack = self.create_publisher(JointState, bi.ACK_TOPIC, bi.ACK_QOS)
+        self.ack_msg = bi.ack_msg(0, core.SAFE_COMMANDS)  # filled in and published again (no allocation)
+        self.handled: dict[Leg, int] = {}  # ns: the newest foot-load stamp stepped, per foot (while active)
+        self.acked = -1  # ns: the stamp of the last acknowledgement
         self.diagnostics = self.create_publisher(DiagnosticArray, bi.DIAGNOSTICS_TOPIC, bi.DIAGNOSTICS_QOS)
         self.config, self.base = BrakeConfig(), bi.TimeBase(0)
         self.state: BrakeState | None = None  # the core's state while active, else None
@@ -111,6 +118,7 @@ class BrakeLogic(ExoLifecycleNode):
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         self.base = bi.TimeBase(self.clock_ns())
         self.state = core.initial_state(0.0)
+        self.handled, self.acked = {}, -1
         self.last_tick = self.max_tick_gap = 0.0  # s: the executor's worst delay shows here
         self.ticker = self.create_timer(self.config.stale_timeout / 2, self.on_tick)
         self.apply(self.clock_ns())
@@ -162,7 +170,8 @@ class BrakeLogic(ExoLifecycleNode):
 
     def on_wrench(self, leg: Leg, msg: WrenchStamped) -> None:
         if self.state is not None:
-            self.apply(self.clock_ns(), (bi.wrench_sample(leg, msg, self.base),))
+            stamp = bi.stamp_ns(msg.header.stamp)
+            self.apply(self.clock_ns(), (bi.wrench_sample(leg, msg, self.base),), (leg, stamp))
 
     def on_contact(self, leg: Leg, msg: Bool) -> None:
         if self.state is not None:
@@ -176,8 +185,11 @@ class BrakeLogic(ExoLifecycleNode):
             self.max_tick_gap, self.last_tick = max(self.max_tick_gap, now - self.last_tick), now
             self.apply(ns)
 
-    def apply(self, ns: int, samples: tuple[FootSample, ...] = ()) -> None:
-        """One core step at clock time ``ns``: the brake commands now, phase and events reported later."""
+    def apply(self, ns: int, samples: tuple[FootSample, ...] = (),
+              handled: tuple[Leg, int] | None = None) -> None:
+        """One core step at clock time ``ns``: the brake commands now, then the acknowledgement if
+        ``handled`` (the foot and stamp, ns, of a foot-load sample) completes a newer stamp on both feet;
+        phase and events reported later."""
         with self.lock:
             if self.state is None:  # halted by the main thread since the callback started
                 return
@@ -185,10 +197,20 @@ class BrakeLogic(ExoLifecycleNode):
             self.state, commands, events = core.step(self.state, Inputs(self.base.seconds(ns), samples),
                                                      self.config)
             self.publish_commands(commands, report=overdue)
+            if handled is not None:
+                self.acknowledge(*handled)
             if events:
                 self.queue((ns, events, self.state))
             if self.pending and self.reporter.is_canceled():
                 self.reporter.reset()  # one shot: report() cancels it
+
+    def acknowledge(self, leg: Leg, stamp: int) -> None:
+        """Publish ``exo/brake_ack`` if both feet are now handled up to a stamp newer than the last one."""
+        self.handled[leg] = max(stamp, self.handled.get(leg, stamp))
+        covered = min(self.handled.values()) if len(self.handled) == len(Leg) else -1
+        if covered > self.acked and self.sent is not None:
+            self.acked = covered
+            self.ack.publish(bi.ack_msg(covered, self.sent, self.ack_msg))
 
     def on_heartbeat(self) -> None:
         with self.lock:

@@ -3,12 +3,12 @@
 Solves its own plan from the gait parameters (the planner's, so both agree) and walks it with
 :class:`exo_core.sim.lockstep.LockstepPlant`: per tick of ``1 / contact_rate`` simulated seconds it
 publishes ``/clock``, the foot wrenches, the joint states (markers at ~30 Hz), and on ``/diagnostics``
-the plant's events and each completed step. Brake commands come in latched and act at once (the
-plant's engagement delay aside); the loop waits for the brake logic where its answer decides the walk
-(a touchdown's lock, the trailing knee's release; see exo_core.sim.lockstep) and, tethered to its get_state
-service, never runs more than ``max_lead`` ahead of it. Ticks run on a steady-clock timer, paced at
-``real_time_factor``. With the exoskeleton the walk starts once the brake logic is there (its latched
-commands received, the wrench topics subscribed) and ``paused`` is false. The planner's
+the plant's events and each completed step. With the exoskeleton and ``lockstep`` each tick waits for
+the brake logic's acknowledgement of the last (``exo/brake_ack``, which carries its commands;
+exo_core.sim.lockstep); otherwise brake commands act as they arrive on their latched topics (the
+brakes' own delays aside). Ticks run on a steady-clock timer, paced at ``real_time_factor``. With the
+exoskeleton the walk starts once the brake logic is there (its latched commands received, the wrench
+topics subscribed, with lockstep its acknowledgement matched) and ``paused`` is false. The planner's
 ``exo/reference`` gives (L, T): a different one is re-solved here, warm-started, and walked from the next
 step (re-solving stops simulated time meanwhile); its difference from this solution is logged. After a
 fall or the last of ``steps`` the plant stops integrating and republishes the last state once a second.
@@ -24,7 +24,6 @@ from functools import partial
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import WrenchStamped
-from lifecycle_msgs.srv import GetState
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -45,12 +44,12 @@ from exo_core.monitor.references import (
     reference_samples,
     spec_from_reference,
 )
-from exo_core.sim.lockstep import LockstepPlant, Pacer, PlantRunConfig, Tether, Tick
+from exo_core.sim.lockstep import LockstepPlant, Pacer, PlantRunConfig, Tick
 from exo_core.sim.plant import Plant, PlantConfig, PlantSample
 from exo_nodes.interfaces import brake as bi
 from exo_nodes.interfaces import walk as wi
 from exo_nodes.interfaces import walk_msgs as m
-from exo_nodes.runtime.lifecycle import run_node
+from exo_nodes.runtime.lifecycle import ExecutorKind, run_node
 from exo_nodes.runtime.parameters import config_from_node, declare_config
 from exo_nodes.runtime.startup import load_kernels
 
@@ -59,6 +58,9 @@ NAMES = {leaf.name for table in TABLES for leaf in leaves(table)}
 RUNTIME = ("paused", "real_time_factor")  # the parameters that may change while the plant runs
 FIXED = "{} is read at start-up: restart the plant to change it (its gait follows exo/reference)."
 BATCH = 0.02  # s of wall time: longest run of ticks in one callback
+# EventsExecutor: in lockstep each tick starts from the acknowledgement's callback, dispatched directly; the
+# SingleThreadedExecutor rebuilds its wait set at every message (bench/bench_graph.py, bench/README.md).
+EXECUTOR: ExecutorKind = "events"
 
 
 class PlantNode(Node):
@@ -79,9 +81,7 @@ class PlantNode(Node):
         self.sim = LockstepPlant(Plant(solver, self.plan, config), self.run)
         self.pacer, self.status = Pacer(self.run.real_time_factor), self.get_fully_qualified_name()[1:]
         self.started, self.walk_wall, self.last_wall = False, 0.0, time.monotonic()
-        self.tether: Tether | None = None  # set at the start when the brake logic's service is there
-        self.untethered = False  # the tether was released (the brake logic stopped answering): warned once
-        self.probe = self.create_client(GetState, f"{self.run.brake_node}/get_state")
+        self.released = False  # the lockstep was released (the brake logic stopped acknowledging): warned
         pub = self.create_publisher
         self.clock = pub(ClockMsg, wi.CLOCK_TOPIC, wi.CLOCK_QOS)
         self.joints = pub(JointState, wi.JOINT_STATES_TOPIC, wi.STREAM_QOS)
@@ -91,6 +91,7 @@ class PlantNode(Node):
         self.diagnostics = pub(DiagnosticArray, bi.DIAGNOSTICS_TOPIC, bi.DIAGNOSTICS_QOS)
         for leg in Leg:
             self.create_subscription(Bool, bi.brake_topic(leg), partial(self.on_brake, leg), bi.LATCHED_QOS)
+        self.acks = self.create_subscription(JointState, bi.ACK_TOPIC, self.on_ack, bi.ACK_QOS)
         self.create_subscription(JointTrajectory, wi.REFERENCE_TOPIC, self.on_reference, wi.LATCHED_QOS)
         self.add_on_set_parameters_callback(self.on_set)
         self.add_post_set_parameters_callback(self.on_changed)
@@ -101,9 +102,14 @@ class PlantNode(Node):
         self.get_logger().info(plan_summary(self.plan) + ("; waits for the brake logic" * self.request.exo))
 
     def on_brake(self, leg: Leg, msg: Bool) -> None:
-        if self.request.exo and self.sim.command(leg, msg.data, time.monotonic()):
-            self.pacer.restart(time.monotonic(), self.sim.plant.time)
+        if self.request.exo:
+            self.sim.command(leg, msg.data)
             self.on_timer()
+
+    def on_ack(self, msg: JointState) -> None:
+        stamp, commands = bi.ack_of(msg)
+        self.sim.acknowledge(stamp, commands, time.monotonic())
+        self.on_timer()
 
     def on_reference(self, msg: JointTrajectory) -> None:
         ref = m.reference_of(msg)
@@ -139,44 +145,29 @@ class PlantNode(Node):
 
     def ready(self, now: float) -> bool:
         if not self.started and not self.run.paused and (not self.request.exo or (
-                None not in self.sim.commands.values()
-                and all(p.get_subscription_count() for p in self.wrenches.values()))):
+                set(self.sim.received) == set(Leg)
+                and all(p.get_subscription_count() for p in self.wrenches.values())
+                and (not self.sim.lockstep or self.acks.get_publisher_count()))):
             self.started = True
             self.publish_state(markers=True)  # the state at the start again, for those who joined since
             self.pacer.restart(now, self.sim.plant.time)
-            if self.request.exo and self.run.max_lead > 0.0 and self.probe.wait_for_service(timeout_sec=5.0):
-                self.tether = Tether(self.run.max_lead, self.run.tether_timeout)
-            self.get_logger().info(f"walking ({'tethered to' if self.tether else 'without a tether to'} "
-                                   f"{self.probe.srv_name})" if self.request.exo else "walking")
+            how = "in lockstep with" if self.sim.lockstep else "without lockstep to"
+            self.get_logger().info(f"walking ({how} the brake logic)" if self.request.exo else "walking")
         return self.started and not self.run.paused and self.sim.running
-
-    def on_probe(self, future: object) -> None:
-        assert self.tether is not None
-        self.tether.answered(time.monotonic())
-        self.on_timer()
 
     def on_timer(self) -> None:
         now = time.monotonic()
-        expired = self.sim.expire(now)
-        if expired is not None and expired.timeout == self.run.answer_timeout:
-            what = "lock at the touchdown" if expired.locked else "release at the tick of the last step's"
-            self.get_logger().warning(f"no {expired.leg.value} knee {what} within {expired.timeout:g} s: "
-                                      "walking on with the brakes in force")
         if not self.ready(now):
             self.last_wall = now
             return
-        end, sim, tether = now + BATCH, self.sim, self.tether
-        while sim.wait is None and sim.running and now < end and self.pacer.due(now, sim.plant.time):
-            if tether is not None and tether.holds(sim.plant.time, now):
-                break
-            if tether is not None and tether.released is not None and not self.untethered:
-                self.untethered = True
-                self.get_logger().warning(f"{self.probe.srv_name} not answered within {tether.timeout:g} s: "
-                                          "the brake logic is gone; walking on with the brakes in force")
-            self.publish_tick(sim.tick(now))
-            if tether is not None and tether.probe(sim.plant.time):
-                self.probe.call_async(GetState.Request()).add_done_callback(self.on_probe)
+        end, sim = now + BATCH, self.sim
+        while sim.running and now < end and self.pacer.due(now, sim.plant.time) and not sim.blocked(now):
+            self.publish_tick(sim.tick())
             now = time.monotonic()
+        if sim.stats.released is not None and not self.released:
+            self.released = True
+            self.get_logger().warning(f"{bi.ACK_TOPIC} silent for {self.run.ack_timeout:g} s: the brake "
+                                      "logic is gone; walking on with the brakes as last commanded")
         self.walk_wall, self.last_wall = self.walk_wall + now - self.last_wall, now
 
     def publish_tick(self, tick: Tick) -> None:
@@ -203,10 +194,11 @@ class PlantNode(Node):
         return sample
 
     def summary(self) -> DiagnosticStatus:
-        return m.summary_status(self.status, self.sim, self.started, self.walk_wall, self.tether)
+        return m.summary_status(self.status, self.sim, self.started, self.walk_wall)
 
     def on_summary(self) -> None:
-        if not self.sim.running:
+        # the last state again; or the first, for a brake logic activated late (it acknowledged nothing)
+        if not self.sim.running or (self.started and self.sim.lockstep and self.sim.acked is None):
             self.publish_state(markers=True)
         self.diagnostics.publish(m.diagnostics(self.sim.plant.time, [self.summary()]))
 
@@ -215,7 +207,7 @@ class PlantNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_node(PlantNode, args)
+    return run_node(PlantNode, args, executor=EXECUTOR)
 
 
 if __name__ == "__main__":

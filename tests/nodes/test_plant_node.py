@@ -1,9 +1,8 @@
 """The plant node over real DDS, with the brake logic and the planner as separate processes.
 
-The reference is :func:`exo_core.sim.closed_loop.simulate` on the same inputs: the plant waits for the brake
-logic where its answer decides the walk (exo_core.sim.lockstep), so the graph reproduces it to the last bit
-unless an answer takes longer than the wait (``release_sync`` 20 ms; measured answers: < 15 ms); the
-tether keeps a starved brake logic from going stale.
+The reference is :func:`exo_core.sim.closed_loop.simulate` on the same inputs: the plant waits after every
+tick for the brake logic's acknowledgement (exo_core.sim.lockstep), so the graph reproduces it to the last
+bit however slow the host; no verdict here depends on how long an acknowledgement took.
 """
 
 from __future__ import annotations
@@ -122,10 +121,11 @@ def test_exo_graph_walks_as_the_closed_loop(ros, processes: Processes) -> None:
         assert seconds(msg.header.stamp) == pytest.approx(rec.applied.t_touchdown, abs=1e-9)
         assert seconds(msg.points[-1].time_from_start) == pytest.approx(
             rec.applied.t_push_off - rec.applied.t_touchdown, abs=1e-9)
-    assert summary["answered.touchdown"] == "3.0" and summary["answered.release"] == "4.0"
-    # how long the answered waits took is the host's business (20.4 ms once in a full local run): no verdict
-    assert summary["timeouts.touchdown"] == "0.0", summary
-    assert "walking (tethered to brake_logic/get_state)" in plant.stderr() and "tether.holds" in summary
+    # every tick waited for its acknowledgement, none released the lockstep; how long they took is the
+    # host's business (no verdict)
+    assert summary["lockstep"] == "True" and summary["lockstep.released"] == "False", summary
+    assert float(summary["lockstep.waits"]) > 0.9 * float(summary["time"]) / 0.001, summary
+    assert "walking (in lockstep with the brake logic)" in plant.stderr()
     falls = [s for s in obs.statuses("event") if s.level == DiagnosticStatus.ERROR]
     assert not falls
     for proc in (plant, brakes):
@@ -191,7 +191,7 @@ def test_no_release_is_a_fall_reported_with_its_reason(ros, processes: Processes
     holds = {leg: obs.node.create_publisher(Bool, bi.brake_topic(leg), bi.LATCHED_QOS) for leg in Leg}
     for pub in holds.values():
         pub.publish(Bool(data=True))
-    plant = processes.node("plant", "-p", "release_sync:=0.001", "-p", "max_lead:=0.0", *FAST)
+    plant = processes.node("plant", "-p", "lockstep:=false", *FAST)  # this brake logic acknowledges nothing
     plant.wait_for_output("waits for the brake logic", timeout=30.0)
     obs.start()
     summary = obs.summary("fell: ")
@@ -243,13 +243,13 @@ def test_signals_exit_0_while_walking(ros, processes: Processes, sig: signal.Sig
 def test_brake_logic_stopped_mid_walk_is_a_fall_in_the_bag(ros, processes: Processes, tmp_path,
                                                             sig: signal.Signals) -> None:
     """The brake logic stops in the second step (killed: no last word; or SIGTERM: both knees locked on
-    the way out). The tether lets go after ``tether_timeout``, the walker walks on with the brakes as last
+    the way out). The plant takes it as gone after ``ack_timeout``, walks on with the brakes as last
     commanded, and the fall that follows is reported and recorded."""
     obs = Observer(ros)
     bag = tmp_path / "bag"
     monitor = processes.node("energy_monitor", "-p", f"bag:={bag}", "-p", "use_sim_time:=true")
     brakes = processes.node("brake_logic", *BRAKE_ARGS)
-    plant = processes.node("plant", "-p", "steps:=6", "-p", "tether_timeout:=1.0", *FAST)
+    plant = processes.node("plant", "-p", "steps:=6", "-p", "ack_timeout:=1.0", *FAST)
     plant.wait_for_output("waits for the brake logic", timeout=30.0)
     monitor.wait_for_output("recording", timeout=30.0)
     obs.start()
@@ -257,8 +257,8 @@ def test_brake_logic_stopped_mid_walk_is_a_fall_in_the_bag(ros, processes: Proce
     report = stop(brakes, sig)
     assert report.signals[0] == sig.name, str(report)
     summary = obs.summary("fell: ", timeout=30.0)
-    assert summary["fallen"] and float(summary["steps"]) < 6 and summary["tether.released"] in ("True", "1.0")
-    plant.wait_for_output("the brake logic is gone; walking on with the brakes in force", timeout=5.0)
+    assert summary["fallen"] and float(summary["steps"]) < 6 and summary["lockstep.released"] == "True"
+    plant.wait_for_output("the brake logic is gone; walking on with the brakes as last commanded", 5.0)
     falls = [s.message for s in obs.statuses("event") if s.level == DiagnosticStatus.ERROR]
     assert falls == [summary["fallen"]]
     assert stop(plant).clean and stop(monitor).clean
