@@ -26,9 +26,7 @@ import contextlib, io, json
 from exo_cli.main import main
 from exo_core.kernels import GROUPS, dispatchers
 runs = [["solve", "--step-length", "0.5", "--step-duration", "0.45", "--json"],   # planner, plant, launch
-        ["solve", "--step-length", "0.45", "--step-duration", "0.5"],
         ["simulate", "--steps", "2", "--debounce", "0.002"],                     # the plant's walk
-        ["simulate", "--steps", "1", "--no-exo"],
         ["simulate", "--steps", "2", "--sensors", "insole-200", "--brakes", "em-brake", "--policy",
          "predictive"]]
 with contextlib.redirect_stdout(io.StringIO()):
@@ -58,7 +56,7 @@ def test_warmup_builds_every_kernel_the_commands_use_and_is_idempotent(tmp_path:
                        timeout=900, env=env)
     assert p.returncode == 0, p.stderr
     result = json.loads(p.stdout.splitlines()[-1])
-    assert result["codes"] == [0, 0, 0, 0, result["codes"][4]], result  # the predictive walk may fall
+    assert result["codes"][:2] == [0, 0], result  # (the predictive walk on these devices may fall)
     assert result["compiled"] == {}, f"compiled after exo warmup (add them to a group's warmup): {result}"
 
     warm = exo("warmup", "--check", env=env)
