@@ -57,9 +57,9 @@ class PlantRunConfig:
                                "once the brake logic has acknowledged a first sample; a brake logic silent "
                                "that long is taken as gone (stopped, crashed) and the plant walks on without "
                                "lockstep, as a body would: its brakes as last commanded", "s", 0.1, 600.0)
-    nice: int = param(10, "niceness added to the plant's process at start, so that under load the nodes "
-                      "it drives (the brake logic, the recorder) get the CPU first and simulated time slows "
-                      "instead of starving them (0: none)", "", 0, 19)
+    nice: int = param(0, "niceness added to the plant's process at start (0: none); in lockstep the plant "
+                      "is on the critical path of every tick, and a niced plant is the first to lose the CPU "
+                      "to the nodes around it (bench/README.md)", "", 0, 19)
     paused: bool = param(False, "hold the simulation (simulated time stands still); false starts or resumes "
                          "it")
 

@@ -89,23 +89,38 @@ def ds_msg(points: Iterable[DSPoint], stamp: Time) -> JointTrajectory:
     return JointTrajectory(header=Header(stamp=stamp), joint_names=list(JOINT_NAMES), points=out)
 
 
+class StateMessages:
+    """The plant's per-tick messages, made once and filled in from each sample (:meth:`fill`; a publish
+    copies the message, so reusing it is safe, and ~10 message objects per tick are not built):
+
+    * ``/clock``: the sample's time;
+    * ``exo/<leg>/foot_wrench``: force.z the vertical ground force (load), force.x the horizontal, N;
+    * ``exo/joint_states``: angles, rates and torques (brake torques on locked knees, stance ankle).
+    """
+
+    def __init__(self) -> None:
+        self.clock = Clock()
+        self.wrenches = {leg: WrenchStamped(header=Header(frame_id=f"{leg.value}_foot")) for leg in Leg}
+        self.joints = JointState(name=list(JOINT_NAMES))
+
+    def fill(self, s: PlantSample) -> None:
+        """Every message stamped at the sample's time, with its values."""
+        stamp = sim_time(s.time)
+        self.clock.clock = stamp
+        for leg, msg in self.wrenches.items():
+            msg.header.stamp = stamp
+            fx, fy = s.ground[leg]
+            msg.wrench.force.x, msg.wrench.force.z = float(fx), float(fy)
+        j = self.joints
+        j.header.stamp = stamp
+        j.position, j.velocity, j.effort = _vector(s.theta), _vector(s.theta_dot), _vector(s.effort)
+
+
 def joint_state_msg(s: PlantSample) -> JointState:
-    """``exo/joint_states``: angles, rates and torques (brake torques on locked knees, stance ankle)."""
-    return JointState(header=Header(stamp=sim_time(s.time)), name=list(JOINT_NAMES),
-                      position=_vector(s.theta), velocity=_vector(s.theta_dot), effort=_vector(s.effort))
-
-
-def wrench_msg(s: PlantSample, leg: Leg) -> WrenchStamped:
-    """``exo/<leg>/foot_wrench``: force.z the vertical ground force (load), force.x the horizontal, N."""
-    msg = WrenchStamped(header=Header(stamp=sim_time(s.time), frame_id=f"{leg.value}_foot"))
-    fx, fy = s.ground[leg]
-    msg.wrench.force.x, msg.wrench.force.z = float(fx), float(fy)
-    return msg
-
-
-def clock_msg(t: float) -> Clock:
-    """``/clock`` at simulated time ``t``."""
-    return Clock(clock=sim_time(t))
+    """``exo/joint_states`` of one sample, as the plant publishes it (:class:`StateMessages`)."""
+    msgs = StateMessages()
+    msgs.fill(s)
+    return msgs.joints
 
 
 def markers_msg(s: PlantSample) -> MarkerArray:

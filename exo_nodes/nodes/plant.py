@@ -82,7 +82,7 @@ class PlantNode(Node):
         self.pacer, self.status = Pacer(self.run.real_time_factor), self.get_fully_qualified_name()[1:]
         self.started, self.walk_wall, self.last_wall = False, 0.0, time.monotonic()
         self.released = False  # the lockstep was released (the brake logic stopped acknowledging): warned
-        pub = self.create_publisher
+        pub, self.messages = self.create_publisher, m.StateMessages()
         self.clock = pub(ClockMsg, wi.CLOCK_TOPIC, wi.CLOCK_QOS)
         self.joints = pub(JointState, wi.JOINT_STATES_TOPIC, wi.STREAM_QOS)
         self.wrenches = {leg: pub(WrenchStamped, bi.wrench_topic(leg), wi.STREAM_QOS) for leg in Leg}
@@ -185,10 +185,12 @@ class PlantNode(Node):
 
     def publish_state(self, markers: bool) -> PlantSample:
         sample = self.sim.plant.sample()
-        self.clock.publish(m.clock_msg(sample.time))
+        msgs = self.messages
+        msgs.fill(sample)
+        self.clock.publish(msgs.clock)
         for leg, pub in self.wrenches.items():
-            pub.publish(m.wrench_msg(sample, leg))
-        self.joints.publish(m.joint_state_msg(sample))
+            pub.publish(msgs.wrenches[leg])
+        self.joints.publish(msgs.joints)
         if markers:
             self.markers.publish(m.markers_msg(sample))
         return sample
