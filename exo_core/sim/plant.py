@@ -860,15 +860,7 @@ class Plant:
     def sample(self) -> PlantSample:
         """The joint state, torques, ground reactions and stick figure now."""
         s = self._s
-        C = self._constraints()
-        if self.compiled:
-            a, lam, r, g5 = fp.accel(s.t_step, s.q, s.w, self._constraints_cached(), self._mu, self._con,
-                                     self._prm)
-        else:
-            a, lam, r, g5 = self.flow_accel(s.t_step, s.q, s.w, C)
-        if s.standing:  # held still by the person: the weight on both feet, no joint torque reported
-            lam, g5 = np.zeros(len(C)), 0.0
-            r = np.array([0.0, 0.5 * self.biped.total_mass * self.biped.gravity])
+        lam, r, g5 = self._reactions()
         x, v = self.biped.full_state(s.q, s.w)
         th = D_MATRIX.T @ x
         thd = D_MATRIX.T @ v
@@ -893,6 +885,28 @@ class Plant:
                            {k: float(v) for k, v in theta_dot.items()}, effort,
                            {st: (float(r[0]), float(r[1])), sw: self._swing_ground(r)}, dict(s.locked),
                            {k: (float(p[0]), float(p[1])) for k, p in pts.items()}, s.fallen)
+
+    def _reactions(self) -> tuple[Array, Array, float]:
+        """The brake torques (per locked knee), the stance foot's ground force (x, y) and the stance ankle
+        torque now; while standing (held still by the person) the weight on both feet and no torque."""
+        s = self._s
+        C = self._constraints()
+        if self.compiled:
+            _, lam, r, g5 = fp.accel(s.t_step, s.q, s.w, self._constraints_cached(), self._mu, self._con,
+                                     self._prm)
+        else:
+            _, lam, r, g5 = self.flow_accel(s.t_step, s.q, s.w, C)
+        if s.standing:
+            lam, g5 = np.zeros(len(C)), 0.0
+            r = np.array([0.0, 0.5 * self.biped.total_mass * self.biped.gravity])
+        return lam, r, float(g5)
+
+    def ground(self) -> dict[Leg, tuple[float, float]]:
+        """The ground force (horizontal, vertical; N) on each foot now: ``sample().ground`` without the
+        rest of the sample (what a lockstep loop sends first, before the slower rest)."""
+        s = self._s
+        _, r, _ = self._reactions()
+        return {s.stance: (float(r[0]), float(r[1])), s.stance.other: self._swing_ground(r)}
 
 
     def foot_loads(self) -> dict[Leg, float]:

@@ -105,14 +105,23 @@ class StateMessages:
 
     def fill(self, s: PlantSample) -> None:
         """Every message stamped at the sample's time, with its values."""
-        stamp = sim_time(s.time)
+        self.fill_ground(s.time, s.ground)
+        self.fill_joints(s)
+
+    def fill_ground(self, t: float, ground: Mapping[Leg, tuple[float, float]]) -> None:
+        """``/clock`` and the wrenches at simulated time ``t``, from the ground forces (x, y; N) per foot
+        (``Plant.ground``: what the brake logic waits for, sent before the rest of the sample)."""
+        stamp = sim_time(t)
         self.clock.clock = stamp
         for leg, msg in self.wrenches.items():
             msg.header.stamp = stamp
-            fx, fy = s.ground[leg]
+            fx, fy = ground[leg]
             msg.wrench.force.x, msg.wrench.force.z = float(fx), float(fy)
+
+    def fill_joints(self, s: PlantSample) -> None:
+        """The joint state of the sample."""
         j = self.joints
-        j.header.stamp = stamp
+        j.header.stamp = sim_time(s.time)
         j.position, j.velocity, j.effort = _vector(s.theta), _vector(s.theta_dot), _vector(s.effort)
 
 

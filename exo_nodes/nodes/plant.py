@@ -184,12 +184,13 @@ class PlantNode(Node):
             self.diagnostics.publish(m.diagnostics(sample.time, statuses))
 
     def publish_state(self, markers: bool) -> PlantSample:
-        sample = self.sim.plant.sample()
-        msgs = self.messages
-        msgs.fill(sample)
+        plant, msgs = self.sim.plant, self.messages
+        msgs.fill_ground(plant.time, plant.ground())  # what the brake logic answers: first, the rest after
         self.clock.publish(msgs.clock)
         for leg, pub in self.wrenches.items():
             pub.publish(msgs.wrenches[leg])
+        sample = plant.sample()
+        msgs.fill_joints(sample)
         self.joints.publish(msgs.joints)
         if markers:
             self.markers.publish(m.markers_msg(sample))

@@ -117,6 +117,17 @@ def test_a_whole_step_agrees_to_the_touchdown(case: Case) -> None:
     assert sc.effort == pytest.approx(sn.effort, rel=1e-8, abs=1e-8)
     loads = c.foot_loads()
     assert {leg: sc.ground[leg][1] for leg in Leg} == loads
+    assert c.ground() == sc.ground and n.ground() == sn.ground  # at a pending touchdown
+
+
+@pytest.mark.parametrize("compiled", [True, False], ids=["compiled", "numpy"])
+def test_ground_is_the_samples_ground_standing_and_in_single_support(compiled: bool) -> None:
+    solver, plan = planned(Case.EXO)
+    p = Plant(solver, plan, PlantConfig(stand_time=0.1), compiled=compiled)
+    assert p.ground() == p.sample().ground  # standing: half the weight on each foot
+    while p.time < 0.2 + p.config.stand_time:
+        p.advance(0.001)
+        assert p.ground() == p.sample().ground
 
 
 def paper_walk(p: Plant, steps: int) -> list:
