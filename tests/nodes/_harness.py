@@ -122,7 +122,7 @@ def start_node(node: str, ros_args: Sequence[str], log_dir: Path, via: str = "mo
                name: str | None = None) -> NodeProcess:
     """Start a node of the registry; ``via``: ``module`` (``python -m exo_nodes.<module>``, what the launcher
     runs), ``launcher`` (the installed launcher found through the ament index, as ``ros2 run``) or ``cli``
-    (``python -m exo_cli.main run NODE``; slower: imports the solver)."""
+    (``python -m exo_cli.main run NODE``)."""
     from exo_nodes.runtime import registry
 
     entry = registry.lookup(node)
