@@ -250,3 +250,58 @@ def test_brake_commands_go_out_first_phase_and_events_reported_after_in_order(
         node.destroy_node()
         rclpy.try_shutdown(context=context)
         context.destroy()
+
+
+def test_acknowledgement_covers_both_feet_and_follows_the_commands(
+        ros_domain: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    """In-process, not spun: ``exo/brake_ack`` goes out once both feet are handled up to a newer stamp (the
+    older of their newest), after the brake commands of that step and with the commands in force; never for
+    an older stamp, never outside ``active``, and afresh after a re-activation."""
+    import rclpy
+    import rclpy.node
+
+    from exo_nodes.nodes.brake_logic import BrakeLogic
+
+    context = rclpy.Context()
+    rclpy.init(args=["--ros-args", "-r", "__node:=brake_logic_ack_in_process"], context=context)
+    monkeypatch.setattr(rclpy.node, "get_default_context", lambda: context)
+    node = BrakeLogic()
+    try:
+        sent: list[tuple[str, object]] = []
+        for leg, pub in node.brakes.items():
+            monkeypatch.setattr(pub, "publish", lambda m, leg=leg: sent.append((leg.value, m.data)))
+        monkeypatch.setattr(node.ack, "publish", lambda m: sent.append(("ack", bi.ack_of(m))))
+        node.set_parameters([rclpy.parameter.Parameter(k, value=0.0)
+                             for k in ("debounce", "min_swing_time", "recovery_time")])
+        for step in (node.trigger_configure, node.trigger_activate):
+            assert step() == TransitionCallbackReturn.SUCCESS
+        t0 = node.base.origin_ns
+        monkeypatch.setattr(node, "clock_ns", lambda: t0 + 50_000_000)
+
+        def wrench(leg: Leg, load: float, ms: int) -> list[tuple[str, object]]:
+            n = len(sent)
+            node.on_wrench(leg, bi.wrench_msg(load, t0 + ms * 1_000_000, "foot"))
+            return sent[n:]
+
+        def ack(ms: int, left: bool, right: bool) -> tuple[str, object]:
+            return "ack", (t0 + ms * 1_000_000, {Leg.LEFT: left, Leg.RIGHT: right})
+
+        assert wrench(Leg.LEFT, 800.0, 1) == []  # the right foot not handled yet
+        assert wrench(Leg.RIGHT, 800.0, 1) == [ack(1, True, True)]
+        assert wrench(Leg.LEFT, 10.0, 2) == [("left", False)]  # the commands now, the ack when both are at 2
+        assert wrench(Leg.LEFT, 10.0, 3) == []
+        assert wrench(Leg.RIGHT, 800.0, 3) == [ack(3, False, True)]  # the older of 3 and 3
+        # an older stamp: a fault for the core (both locked at once), no acknowledgement
+        assert wrench(Leg.RIGHT, 800.0, 2) == [("left", True)]
+        assert node.trigger_deactivate() == TransitionCallbackReturn.SUCCESS
+        n = len(sent)
+        node.on_wrench(Leg.LEFT, bi.wrench_msg(800.0, t0 + 4_000_000, "foot"))  # inactive: ignored
+        node.on_wrench(Leg.RIGHT, bi.wrench_msg(800.0, t0 + 4_000_000, "foot"))
+        assert [s for s in sent[n:] if s[0] == "ack"] == []
+        assert node.trigger_activate() == TransitionCallbackReturn.SUCCESS
+        t0 = node.base.origin_ns  # a new time base: the acknowledgements start again
+        assert wrench(Leg.LEFT, 800.0, 1) == [] and wrench(Leg.RIGHT, 800.0, 1) == [ack(1, True, True)]
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+        context.destroy()
