@@ -40,12 +40,12 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from exo_core.bag.reader import open_bag
+from exo_nodes.runtime.startup import cpu_seconds as cpu_of
 
 ROOT = Path(__file__).resolve().parents[1]
 NODES = ("plant", "brake_logic", "planner", "energy_monitor")
 CASES = ("shipped", "single", "alone")  # at real-time factor 1; then "shipped" at each --fast factor
 PATTERN = re.compile(r"exo_nodes[./](?:nodes\.)?(\w+)")
-TICK = os.sysconf("SC_CLK_TCK")
 
 
 @dataclass
@@ -72,12 +72,12 @@ def cpu_seconds() -> dict[str, float]:
             continue
         try:
             cmd = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()
-            stat = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
         except OSError:
             continue
         m = PATTERN.search(cmd)
-        if m and m.group(1) in NODES and "--ros-args" in cmd:
-            out[m.group(1)] = out.get(m.group(1), 0.0) + (int(stat[11]) + int(stat[12])) / TICK
+        cpu = cpu_of(int(pid)) if m and m.group(1) in NODES and "--ros-args" in cmd else None
+        if m and cpu is not None:
+            out[m.group(1)] = out.get(m.group(1), 0.0) + cpu
     return out
 
 
