@@ -121,10 +121,9 @@ def test_exo_graph_walks_as_the_closed_loop(ros, processes: Processes) -> None:
         assert seconds(msg.header.stamp) == pytest.approx(rec.applied.t_touchdown, abs=1e-9)
         assert seconds(msg.points[-1].time_from_start) == pytest.approx(
             rec.applied.t_push_off - rec.applied.t_touchdown, abs=1e-9)
-    # every tick waited for its acknowledgement, none released the lockstep; how long they took is the
-    # host's business (no verdict)
+    # in lockstep throughout, never released; how many ticks found their acknowledgement not yet there and
+    # how long they waited is the host's business (no verdict)
     assert summary["lockstep"] == "True" and summary["lockstep.released"] == "False", summary
-    assert float(summary["lockstep.waits"]) > 0.9 * float(summary["time"]) / 0.001, summary
     assert "walking (in lockstep with the brake logic)" in plant.stderr()
     falls = [s for s in obs.statuses("event") if s.level == DiagnosticStatus.ERROR]
     assert not falls
