@@ -66,6 +66,13 @@ class Policy:
         """True when the policy reads the encoders and the step plan."""
         return self.kind is PolicyKind.PREDICTIVE
 
+    @property
+    def watchdog_period(self) -> float:
+        """s: with no reading for this long, a node steps the policy on its own (half the stale timeout,
+        so a silent sensor is seen within 1.5 timeouts)."""
+        c = self.config.contact if isinstance(self.config, pr.PredictiveConfig) else self.config
+        return 0.5 * c.stale_timeout
+
     def check(self) -> None:
         """Raise :class:`~exo_core.common.errors.ParameterError` when the config is not valid."""
         if isinstance(self.config, pr.PredictiveConfig):

@@ -65,6 +65,7 @@ from exo_core.model.biped import Array
 from exo_core.monitor.references import by_name
 from exo_core.sim.lockstep import LockstepPlant, PlantRunConfig, sim_ns
 from exo_core.sim.plant import AppliedDS, Plant, PlantEvent, PlantSample, StepRecord
+from exo_core.sim.sensors import source
 
 #: Work on the non-stance ankle above this fraction of a segment's work: the stance changed inside it.
 MIXED_FRACTION = 1e-3
@@ -439,19 +440,14 @@ def published_walk(plant: Plant, brakes: BrakeConfig, steps: int) -> PublishedWa
     state = initial_state(0.0)
     feed: list[PlantSample | StepRecord] = []
     events: list[PlantEvent] = []
-
-    def publish(completed: list[StepRecord]) -> None:
-        nonlocal state
-        smp = plant.sample()
-        feed.append(smp)
-        feed.extend(completed)
-        loads = tuple(FootSample(leg, plant.time, load=smp.ground[leg][1]) for leg in Leg)
-        state, commands, _ = brake_step(state, Inputs(plant.time, loads), brakes)
-        sim.acknowledge(sim_ns(plant.time), {leg: commands.brake(leg) is Brake.LOCKED for leg in Leg}, 0.0)
-
-    publish([])
     while sim.running:
         tick = sim.tick()
         events.extend(tick.events)
-        publish(tick.records)
+        feed.append(plant.sample())
+        feed.extend(tick.records)
+        for r in tick.readings:
+            assert isinstance(r.sample, FootSample)
+            state, commands, _ = brake_step(state, Inputs(plant.time, (r.sample,)), brakes)
+            sim.acknowledge(source(r.sample), sim_ns(r.sample.stamp),
+                            {leg: commands.brake(leg) is Brake.LOCKED for leg in Leg}, 0.0)
     return PublishedWalk(feed, events, list(plant.steps), plant.fallen)

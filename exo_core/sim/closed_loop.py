@@ -18,7 +18,6 @@ reference the node graph is checked against.
 
 from __future__ import annotations
 
-import heapq
 import math
 from dataclasses import dataclass, field
 
@@ -31,9 +30,9 @@ from exo_core.common.types import Leg
 from exo_core.devices.profiles import InsoleProfile, SensorProfile
 from exo_core.gait.solver import GaitResult, GaitSolver
 from exo_core.sim.plant import Plant, PlantConfig, PlantEvent, StepRecord
-from exo_core.sim.sensors import EncoderSim, Injection, InsoleSim, Reading
+from exo_core.sim.sensors import Injection, SensedPlant, Stop
 
-TICK = 1e-3  # s: the period of the brake logic's timer ticks (a policy that reads the encoders)
+TICK = 1e-3  # s: readings of one violation closer than 2 TICK apart are one interval
 BEARING = 1.0  # N: a foot whose true vertical load exceeds this bears load (the invariant's monitor)
 
 
@@ -99,58 +98,36 @@ def simulate(solver: GaitSolver, plan: GaitResult, plant_config: PlantConfig | N
     sens = sensors or SensorProfile(insole=InsoleProfile(rate=cfg.contact_rate))
     check(sens)
     plant = Plant(solver, plan, plant_config, compiled=compiled)
-    rng = np.random.default_rng(cfg.seed)
-    insoles = {leg: InsoleSim(leg, sens.insole, rng, injections) for leg in Leg}
-    encoders = EncoderSim(sens.encoder, rng) if pol.uses_joints else None
+    sensed = SensedPlant(plant, sens, np.random.default_rng(cfg.seed), injections, pol.uses_joints)
     step_plan = bk.StepPlan(plan.spec.step_length, plan.spec.step_duration) if pol.uses_joints else None
-    state = pol.initial(0.0)
-    queue: list[tuple[float, int, Reading]] = []  # readings on their way, by arrival
-    seq = 0
     plant_events: list[PlantEvent] = []
     brake_events: list[bk.Event] = []
     violations: list[Violation] = []
     sent: dict[Leg, bool] = {}  # the commands last given to the plant (a repeated one changes nothing)
-    next_tick = 0.0 if pol.uses_joints else math.inf
-    event_triggered = sens.insole.event_triggered
+    last = plant.time  # the clock time of the policy's latest step
+    state = pol.initial(0.0)
 
-    def sample(now: float, touchdown: bool) -> None:
-        nonlocal seq
-        due = [leg for leg in Leg if touchdown or insoles[leg].next_time <= now + 1e-12]
-        if due:
-            loads = plant.foot_loads()
-            for leg in due:
-                if touchdown:
-                    insoles[leg].resync(now)
-                r = insoles[leg].measure(now, loads[leg])
-                if r is not None:
-                    heapq.heappush(queue, (r.arrival, seq, r))
-                    seq += 1
-        event = touchdown and sens.encoder.event_triggered
-        if encoders is not None and (encoders.next_time <= now + 1e-12 or event):
-            r = encoders.measure(now, plant.sample().theta, event and encoders.next_time > now + 1e-12)
-            heapq.heappush(queue, (r.arrival, seq, r))
-            seq += 1
-
-    def deliver(now: float, tick: bool) -> None:
-        nonlocal state, step_plan
-        feet: list[bk.FootSample] = []
-        joints: list[bk.JointSample] = []
-        while queue and queue[0][0] <= now + 1e-12:
-            smp = heapq.heappop(queue)[2].sample
-            if isinstance(smp, bk.FootSample):
-                feet.append(smp)
-            else:
-                joints.append(smp)
-        if not (feet or joints or tick):
-            return
-        state, cmd, events = pol.step(state, bk.Inputs(now, tuple(feet), tuple(joints), step_plan))
-        step_plan = None  # given once; the policy remembers it
+    def run(now: float, feet: tuple[bk.FootSample, ...] = (),
+            joints: tuple[bk.JointSample, ...] = ()) -> None:
+        nonlocal state, step_plan, last
+        state, cmd, events = pol.step(state, bk.Inputs(now, feet, joints, step_plan))
+        step_plan, last = None, now  # the plan is given once; the policy remembers it
         brake_events.extend(events)
         for leg in Leg:
             locked = cmd.brake(leg) is bk.Brake.LOCKED
             if sent.get(leg) is not locked:
                 plant.command_brake(leg, locked)
                 sent[leg] = locked
+
+    def deliver(stop: Stop) -> None:  # one policy step per reading, as the brake node takes its messages
+        for r in stop.readings:
+            smp = r.sample
+            if isinstance(smp, bk.FootSample):
+                run(stop.time, feet=(smp,))
+            else:
+                run(stop.time, joints=(smp,))
+        if not stop.readings and stop.time - last >= pol.watchdog_period - 1e-12:
+            run(stop.time)  # the node's staleness timer: a step when no reading came for half the timeout
 
     def monitor(now: float) -> None:
         if not plant.exo:
@@ -162,39 +139,24 @@ def simulate(solver: GaitSolver, plan: GaitResult, plant_config: PlantConfig | N
         state = [f"{leg.value} knee {'locked' if leg in held else 'free'}"
                  f" ({'loaded' if loads[leg] > BEARING else 'unloaded'})" for leg in Leg]
         what = "no locked knee bears load: " + ", ".join(state)
-        last = violations[-1] if violations else None
-        if last is not None and last.what == what and now - last.end <= 2 * TICK:  # the same interval goes on
-            violations[-1] = Violation(last.start, now, what)
+        prev = violations[-1] if violations else None
+        if prev is not None and prev.what == what and now - prev.end <= 2 * TICK:  # the same interval goes on
+            violations[-1] = Violation(prev.start, now, what)
         else:
             violations.append(Violation(now, now, what))
-
-    def stop(now: float, touchdown: bool, tick: bool) -> None:  # readings taken and delivered, monitor
-        sample(now, touchdown)
-        deliver(now, tick)
-        monitor(now)
 
     def done() -> bool:  # N steps, the last one's double support complete
         return len(plant.steps) >= cfg.steps and not (plant.awaiting_release or plant.touchdown_pending)
 
-    stop(plant.time, False, pol.uses_joints)
-    if pol.uses_joints:
-        next_tick = TICK
-    while plant.fallen is None and plant.time < cfg.duration - 1e-12 and not done():
-        target = min(insoles[Leg.LEFT].next_time, insoles[Leg.RIGHT].next_time, next_tick, cfg.duration,
-                     encoders.next_time if encoders is not None else math.inf,
-                     queue[0][0] if queue else math.inf)
-        if event_triggered and target - plant.time > 1.0 / sens.insole.rate:
-            target = plant.time + 1.0 / sens.insole.rate
-        plant_events.extend(plant.advance(max(target - plant.time, 0.0)))
-        if event_triggered and (plant.touchdown_pending or plant.time < target - 1e-12):
-            stop(plant.time, True, False)  # the contact switch reports the landing (or a fall) at once
-            continue
-        if plant.time < target - 1e-12:
-            monitor(plant.time)
-            continue  # stopped early at a touchdown (the impact comes with the next advance) or a fall
-        tick = plant.time >= next_tick - 1e-12
-        if tick:
-            next_tick = (math.floor(plant.time / TICK + 1e-9) + 1) * TICK
-        stop(plant.time, False, tick)
+    run(plant.time)  # the step of the node's activation (both knees locked)
+    stop = sensed.start()
+    while True:
+        if stop.sampled:
+            deliver(stop)
+        monitor(stop.time)
+        if plant.fallen is not None or plant.time >= cfg.duration - 1e-12 or done():
+            break
+        stop = sensed.advance(cfg.duration)
+        plant_events.extend(stop.events)
     return LoopResult(list(plant.steps), plant_events, brake_events, plant.fallen, plant.time, state.counts,
                       plant.start, violations)

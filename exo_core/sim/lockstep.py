@@ -1,21 +1,21 @@
 """The plant node's loop without ROS: ticks of simulated time, lockstep with a brake logic, pacing.
 
-:class:`LockstepPlant` runs :class:`~exo_core.sim.plant.Plant` the way
-:func:`exo_core.sim.closed_loop.simulate` does (``advance(1 / contact_rate)``, then the foot loads go out
-and the brake commands come in), but the brake logic is another process, so its answers arrive after
-some latency. With the exoskeleton and ``lockstep`` the loop therefore waits after every tick until the
-brake logic *acknowledges* it: the acknowledgement carries the stamp of the newest sample the brake logic
-has handled on every input, and the brake commands in force after it (``exo/brake_ack``,
-``msgs_doc/brake_logic.md``). The tick after a sample runs once the acknowledgement covers the sample,
-with the commands it carries, so the brake logic's reaction and not the transport decides when a brake
-acts, and both feet of a tick are decided on before the next tick's samples exist. No wait ends at a
-timeout while the brake logic lives; one that lasts ``ack_timeout`` (after a first acknowledgement) means
-the brake logic is gone: the loop walks on without lockstep (``released``), with the brakes as last
-commanded, and later commands act when they arrive (:meth:`LockstepPlant.command`), as they always do
-without ``lockstep`` or for a brake logic that does not acknowledge.
+:class:`LockstepPlant` walks :class:`~exo_core.sim.plant.Plant` through its sensors exactly as
+:func:`exo_core.sim.closed_loop.simulate` does (:class:`~exo_core.sim.sensors.SensedPlant`: one tick from
+one sensor stop to the next, the readings that arrive there go out), but the brake logic is another
+process, so its answers arrive after some latency. With the exoskeleton and ``lockstep`` the loop
+therefore waits after every tick until the brake logic has *acknowledged* every reading the tick sent:
+one acknowledgement per reading handled, naming its source and stamp, with the brake commands in force
+after it (``exo/brake_ack``, ``msgs_doc/brake_logic.md``). The next tick runs with the commands of the last
+acknowledgement, so the brake logic's reaction and not the transport decides when a brake acts, and the
+readings of a stop are all decided on before the next stop's exist. No wait ends at a timeout while the
+brake logic lives; one that lasts ``ack_timeout`` (after a first acknowledgement) means the brake logic
+is gone: the loop walks on without lockstep (``released``), with the brakes as last commanded, and later
+commands act when they arrive (:meth:`LockstepPlant.command`), as they always do without ``lockstep`` or
+for a brake logic that does not acknowledge.
 
 With acknowledgements the loop reproduces ``simulate`` exactly (``tests/core/sim/test_lockstep.py`` runs
-it against the brake core acknowledging as the node does). :class:`Pacer` keeps simulated time at
+it against the brake policies acknowledging as the node does). :class:`Pacer` keeps simulated time at
 ``real_time_factor`` times wall time. Wall times are arguments (seconds of a monotonic clock): no clock is
 read here.
 """
@@ -23,12 +23,15 @@ read here.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
-from exo_core.common.config import param, spec_of
+import numpy as np
+
+from exo_core.common.config import param
 from exo_core.common.types import Leg
-from exo_core.sim.closed_loop import LoopConfig
+from exo_core.devices.profiles import SensorProfile
 from exo_core.sim.plant import Plant, PlantEvent, StepRecord
+from exo_core.sim.sensors import Reading, SensedPlant, Stop, source
 
 #: Simulated-time period of the stick-figure markers (~30 Hz).
 MARKER_PERIOD = 1.0 / 30.0
@@ -41,20 +44,23 @@ def sim_ns(t: float) -> int:
 
 @dataclass(frozen=True)
 class PlantRunConfig:
-    """How the plant node runs the plant: sample rate, pacing, lockstep, length of the walk."""
+    """How the plant node runs the plant: its sensors, pacing, lockstep, length of the walk."""
 
-    contact_rate: float = field(default=1000.0, metadata={"spec": spec_of(LoopConfig, "contact_rate")})
+    sensors: SensorProfile = param(SensorProfile(), "the simulated insoles and encoders: rate, latency, "
+                                   "noise (a profile: exo_core/data/devices/sensors; noise drawn from seed)")
+    encoders: bool = param(False, "publish the knee and hip encoders (exo/encoders), for a brake policy that "
+                           "reads them (predictive)")
     real_time_factor: float = param(1.0, "simulated seconds per wall second (0 or less, or 'max' on the "
                                     "command line: as fast as possible)", "", None, 1000.0)
     steps: int = param(0, "stop integrating after this many completed steps (0: walk until stopped)", "",
                        0, 100000)
     lockstep: bool = param(True, "with the exoskeleton: after every tick wait until the brake logic "
-                           "acknowledges it (exo/brake_ack: the newest sample stamp it has handled on every "
-                           "input, with its commands), so the walk is the closed loop's whatever the "
-                           "transport's latency; false: brake commands act when they arrive (a brake logic "
-                           "that does not acknowledge)")
+                           "acknowledges each reading it sent (exo/brake_ack: the reading's source and "
+                           "stamp, with the commands after it), so the walk is the closed loop's whatever "
+                           "the transport's latency; false: brake commands act when they arrive (a "
+                           "brake logic that does not acknowledge)")
     ack_timeout: float = param(5.0, "with lockstep: the longest wall time one acknowledgement is waited for "
-                               "once the brake logic has acknowledged a first sample; a brake logic silent "
+                               "once the brake logic has acknowledged a first reading; a brake logic silent "
                                "that long is taken as gone (stopped, crashed) and the plant walks on without "
                                "lockstep, as a body would: its brakes as last commanded", "s", 0.1, 600.0)
     nice: int = param(0, "niceness added to the plant's process at start (0: none); in lockstep the plant "
@@ -66,14 +72,25 @@ class PlantRunConfig:
 
 @dataclass
 class Tick:
-    """What one tick produced: plant events, steps completed (double support included), whether the
-    markers are due, and whether the walk ended now (its steps, or a fall)."""
+    """What one tick produced: the sensor stop reached (its readings go out), plant events, steps completed
+    (double support included), whether the markers are due, and whether the walk ended now (its steps, or a
+    fall)."""
 
-    events: list[PlantEvent]
+    stop: Stop
     completed: list[StepRecord]
     markers: bool
     ended: bool
     started: StepRecord | None = None  # the start from standing, in the tick of its push-off (Plant.start)
+
+    @property
+    def events(self) -> list[PlantEvent]:
+        """The plant's events on the way to this tick's stop."""
+        return self.stop.events
+
+    @property
+    def readings(self) -> list[Reading]:
+        """The readings that arrive at this tick, in publication order."""
+        return self.stop.readings
 
     @property
     def records(self) -> list[StepRecord]:
@@ -83,9 +100,9 @@ class Tick:
 
 @dataclass
 class AckStats:
-    """How the lockstep went: ticks waited for (their acknowledgement had not come when the tick was due),
-    wall time spent waiting, the slowest acknowledgement (s), and when the brake logic was taken as gone
-    (wall time; None: never)."""
+    """How the lockstep went: ticks waited for (their acknowledgements had not all come when the tick was
+    due), wall time spent waiting, the slowest wait (s), and when the brake logic was taken as gone (wall
+    time; None: never)."""
 
     waits: int = 0
     waited: float = 0.0
@@ -94,22 +111,26 @@ class AckStats:
 
 
 class LockstepPlant:
-    """The plant stepped at the contact rate, in lockstep with an acknowledging brake logic (see the
-    module docstring)."""
+    """The plant stepped from sensor stop to sensor stop, in lockstep with an acknowledging brake logic
+    (see the module docstring). The sensors' noise comes from the plant's ``seed``."""
 
     def __init__(self, plant: Plant, config: PlantRunConfig) -> None:
         self.plant = plant
         self.config = config
-        self.dt = 1.0 / config.contact_rate
+        self.sensed = SensedPlant(plant, config.sensors, np.random.default_rng(plant.config.seed),
+                                  encoders=config.encoders, shear=True)
         self.commands: dict[Leg, bool | None] = {Leg.LEFT: None, Leg.RIGHT: None}  # as last applied
         self.received: dict[Leg, bool] = {}  # as last received on the brake topics (:meth:`command`)
         self.acked: int | None = None  # ns: the newest stamp acknowledged (None: no acknowledgement yet)
+        self.pending: dict[str, int] = {}  # source -> stamp (ns) of the readings sent and not acknowledged
         self.stats = AckStats()
         self._since: float | None = None  # wall time the current wait began
+        self._heard = -float("inf")  # wall time of the latest acknowledgement
         self._reported = 0  # steps handed out as completed
         self._start_reported = False  # Plant.start handed out (Tick.started)
         self._next_marker = 0.0
         self._ended = False
+        self._started = False  # the first tick (the sensors' first stop, at the start) is done
 
     @property
     def finished(self) -> bool:
@@ -135,51 +156,65 @@ class LockstepPlant:
 
     def command(self, leg: Leg, locked: bool) -> None:
         """A brake command as it arrives on its own topic: applied at once, unless the ticks are in lockstep
-        (the acknowledgements then carry the commands, in step with the samples they answer; the last
+        (the acknowledgements then carry the commands, in step with the readings they answer; the last
         command received is applied when the lockstep is released)."""
         self.received[leg] = locked
         if not self.lockstep:
             self._apply(leg, locked)
 
-    def acknowledge(self, stamp: int, commands: Mapping[Leg, bool], wall: float) -> None:
-        """An acknowledgement received at wall time ``wall``: the brake logic has handled every input up to
-        ``stamp`` (ns), and ``commands`` (True: locked) are in force after it. Ignored once the brake logic
-        was taken as gone, or without lockstep (the commands then come on their own topics)."""
-        if not self.lockstep or (self.acked is not None and stamp <= self.acked):
+    def acknowledge(self, origin: str, stamp: int, commands: Mapping[Leg, bool], wall: float) -> None:
+        """An acknowledgement received at wall time ``wall``: the brake logic has handled the reading of
+        ``origin`` (:func:`~exo_core.sim.sensors.source`) stamped ``stamp`` (ns), and ``commands`` (True:
+        locked) are in force after it. Acknowledgements come in the order the brake logic handled the
+        readings; ignored once the brake logic was taken as gone, or without lockstep (the commands then
+        come on their own topics)."""
+        if not self.lockstep:
             return
-        self.acked = stamp
+        self.acked = stamp if self.acked is None else max(self.acked, stamp)
+        self._heard = wall
         for leg, locked in commands.items():
             self._apply(leg, locked)
-        if self._since is not None and stamp >= sim_ns(self.plant.time):
+        if origin in self.pending and stamp >= self.pending[origin]:
+            del self.pending[origin]
+        if self._since is not None and not self.pending:
             spent = wall - self._since
             self.stats.waited += spent
             self.stats.slowest = max(self.stats.slowest, spent)
             self._since = None
 
     def blocked(self, wall: float) -> bool:
-        """True while the next tick must wait for the acknowledgement of the plant's current sample.
+        """True while the next tick must wait for acknowledgements of the readings sent.
 
-        The first call of a wait starts it (count and wall time); a wait that lasts ``ack_timeout`` after
-        a first acknowledgement releases the lockstep for good (``stats.released``) and returns False."""
-        if not self.lockstep or not self.running:
-            return False
-        if self.acked is not None and self.acked >= sim_ns(self.plant.time):
+        The first call of a wait starts it (count and wall time); ``ack_timeout`` without an
+        acknowledgement in a wait (after a first acknowledgement ever) releases the lockstep for good
+        (``stats.released``) and returns False."""
+        if not self.lockstep or not self.running or not self.pending:
             return False
         if self._since is None:
             self._since = wall
             self.stats.waits += 1
-        elif self.acked is not None and wall - self._since >= self.config.ack_timeout:
+        elif self.acked is not None and wall - max(self._since, self._heard) >= self.config.ack_timeout:
             self.stats.waited += wall - self._since
             self.stats.released, self._since = wall, None
+            self.pending = {}
             for leg, locked in self.received.items():
                 self._apply(leg, locked)
             return False
         return True
 
     def tick(self) -> Tick:
-        """One sample period of simulated time (nothing once the walk ended)."""
+        """The next sensor stop: the first samples at the start, then one :meth:`SensedPlant.advance` (a
+        stop with nothing new once the walk ended)."""
         p = self.plant
-        events = p.advance(self.dt) if self.running else []
+        if not self._started:
+            self._started, stop = True, self.sensed.start()
+        elif self.running:
+            stop = self.sensed.advance()
+        else:
+            stop = Stop(p.time, sampled=False)
+        if self.lockstep:
+            for r in stop.readings:
+                self.pending[source(r.sample)] = sim_ns(r.sample.stamp)
         done = len(p.steps) - (1 if p.steps and p.awaiting_release else 0)
         completed = list(p.steps[self._reported:done])
         self._reported = max(self._reported, done)
@@ -190,7 +225,7 @@ class LockstepPlant:
         self._ended = self._ended or ended
         started = p.start if p.start is not None and not self._start_reported else None
         self._start_reported = self._start_reported or started is not None
-        return Tick(events, completed, markers, ended, started)
+        return Tick(stop, completed, markers, ended, started)
 
 
 class Pacer:
