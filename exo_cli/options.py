@@ -43,13 +43,24 @@ def model_from_args(args: argparse.Namespace, *, payload_mass: bool = True) -> M
     return model
 
 
-def add_device_args(p: argparse.ArgumentParser, sensors: str = "ideal", brakes: str = "ideal",
-                    lists: bool = False) -> None:
+def add_device_args(p: argparse.ArgumentParser, sensors: str | None = "ideal", brakes: str | None = "ideal",
+                    lists: bool = False, unset: str = "") -> None:
     """``--sensors`` and ``--brakes`` on ``p``: a shipped profile or a YAML file (``lists``: comma-separated
-    lists of them)."""
+    lists of them); a default None is described as ``unset``."""
     what = "comma-separated {} profiles or files" if lists else "{} profile or a YAML file"
     for opt, kind, default in (("--sensors", "sensors", sensors), ("--brakes", "brakes", brakes)):
         p.add_argument(opt, default=default, metavar="LIST" if lists else "PROFILE|FILE",
                        help=f"{what.format('insole and encoder' if kind == 'sensors' else 'knee-brake')} "
-                       f"({', '.join(profile_names(kind))}; default {default})")
+                       f"({', '.join(profile_names(kind))}; default {unset if default is None else default})")
+
+
+def add_policy_args(p: argparse.ArgumentParser) -> None:
+    """``--policy`` (the brake policy, set for the devices as ``Policy.for_devices`` does) and ``--seed``."""
+    from exo_core.brake.policies import PolicyKind
+
+    p.add_argument("--policy", choices=[k.value for k in PolicyKind], default=PolicyKind.CONTACT.value,
+                   help="brake policy, set for the sensors and brakes (default contact; predictive also "
+                   "reads the knee and hip encoders and the planned step)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="seed of the sensor noise and the brake jitter (default 0)")
 

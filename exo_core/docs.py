@@ -143,6 +143,12 @@ def _brake_parameters() -> str:
     return parameter_table_markdown(BrakeConfig)
 
 
+def _policy_parameters() -> str:
+    from exo_core.brake.policies import PolicyConfig
+
+    return parameter_table_markdown(PolicyConfig)
+
+
 def _heartbeat_parameters() -> str:
     from exo_core.brake.watchdog import HeartbeatConfig
 
@@ -157,7 +163,8 @@ def _driver_parameters() -> str:
 
 #: msgs_doc file -> generated block name -> what it holds.
 GENERATED: dict[str, dict[str, Callable[[], str]]] = {
-    "brake_logic.md": {"parameters": _brake_parameters, "heartbeat": _heartbeat_parameters,
+    "brake_logic.md": {"parameters": _brake_parameters, "policy": _policy_parameters,
+                       "heartbeat": _heartbeat_parameters,
                        "driver": _driver_parameters},
 }
 

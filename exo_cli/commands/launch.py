@@ -54,11 +54,14 @@ from typing import Any
 
 import yaml
 
+from exo_cli.options import add_device_args, add_policy_args
 from exo_core.brake.machine import BrakeConfig
+from exo_core.brake.policies import Policy, PolicyConfig, PolicyKind
 from exo_core.common.errors import ExoError
-from exo_core.devices.profiles import BrakeProfile, load_brakes, profile_names
+from exo_core.devices.profiles import BrakeProfile, SensorProfile, load_brakes, load_sensors
 from exo_core.docs import leaves
 from exo_core.gait.planning import GaitPlanner, GaitRequest
+from exo_core.model.biped import Biped, Case
 from exo_core.sim.closed_loop import LoopConfig, simulate
 from exo_core.sim.lockstep import PlantRunConfig
 from exo_core.sim.plant import PlantConfig
@@ -86,9 +89,8 @@ def add_parsers(sub: Any) -> None:
     p.add_argument("--steps", type=int, default=10, help="steps to walk (default 10)")
     p.add_argument("--no-exo", action="store_true", help="the biped alone (no brake logic)")
     p.add_argument("--bag", metavar="DIR", help="record every topic into this bag directory (must not exist)")
-    p.add_argument("--brakes", default=None, metavar="PROFILE|FILE",
-                   help=f"the plant's knee brakes: a profile ({', '.join(profile_names('brakes'))}) or a "
-                   "YAML file (docs/devices.md; default: the plant's parameters, ideal)")
+    add_device_args(p, None, None, unset="the plant's parameters, ideal; docs/devices.md")
+    add_policy_args(p)
     p.add_argument("--brake-delay", type=float, default=None, metavar="S",
                    help="the plant's brake engagement delay, s (default: the --brakes profile's, else the "
                    "plant's, 0)")
@@ -126,6 +128,9 @@ class Options:
     timeout: float
     json: bool
     ready_timeout: float = STALL_TIMEOUT
+    sensors: SensorProfile | None = None
+    policy: PolicyKind = PolicyKind.CONTACT
+    seed: int = 0
 
 
 def options_of(args: argparse.Namespace) -> Options:
@@ -153,11 +158,37 @@ def options_of(args: argparse.Namespace) -> Options:
     ready = args.ready_timeout
     if not (math.isfinite(ready) and ready > 0.0):
         raise LaunchInputError(f"--ready-timeout must be a positive number of seconds, got {ready}.")
+    if not 0 <= args.seed <= 2**31 - 1:
+        raise LaunchInputError(f"--seed must be in [0, 2147483647], got {args.seed}.")
     brakes = load_brakes(args.brakes) if args.brakes is not None else None
     if brakes is not None and delay is not None:
         brakes = replace(brakes, engage_delay=delay)
+    sensors = load_sensors(args.sensors) if args.sensors is not None else None
     return Options(args.steps, not args.no_exo, bag, brakes, args.brake_delay, params, rtf, timeout,
-                   args.json, ready)
+                   args.json, ready, sensors, PolicyKind(args.policy), args.seed)
+
+
+def devices(opts: Options) -> tuple[SensorProfile, BrakeProfile]:
+    """The plant's sensors and brakes: the options', else the ``--params`` file's (else ideal)."""
+    run = config_of(PlantRunConfig, node_parameters(opts.params, "plant"))
+    plant = config_of(PlantConfig, node_parameters(opts.params, "plant"))
+    brakes = opts.brakes or plant.brakes
+    if opts.brakes is None and opts.brake_delay is not None:
+        brakes = replace(brakes, engage_delay=opts.brake_delay)
+    return opts.sensors or run.sensors, brakes
+
+
+def brake_policy(opts: Options) -> Policy:
+    """The brake logic's policy for the plant's devices (``Policy.for_devices``, as ``exo simulate``): the
+    contact logic's settings from ``--params``, a debounce of two insole samples (:data:`DEBOUNCE` at
+    the ideal 1 kHz), and for ``predictive`` the brakes' timing and the walker's leg geometry."""
+    sensors, brakes = devices(opts)
+    request = config_of(GaitRequest, node_parameters(opts.params, "plant"))
+    biped = Biped(GaitPlanner().model(request), Case.EXO)
+    given = node_parameters(opts.params, "brake_logic")
+    base = config_of(BrakeConfig, given)
+    policy = Policy.for_devices(opts.policy, sensors, brakes, biped.l_thigh, biped.l_shin, base)
+    return policy.with_contact(base) if "debounce" in given else policy  # the file's debounce wins
 
 
 def node_parameters(path: Path | None, node: str) -> dict[str, Any]:
@@ -213,7 +244,14 @@ def node_commands(opts: Options) -> dict[str, list[str]]:
         return ["--ros-args", *first, *file, *last]
 
     exo = f"exo:={str(opts.exo).lower()}"
-    plant = [exo, f"steps:={opts.steps}", "paused:=true", f"real_time_factor:={opts.real_time_factor}"]
+    plant = [exo, f"steps:={opts.steps}", "paused:=true", f"real_time_factor:={opts.real_time_factor}",
+             f"seed:={opts.seed}"]
+    if opts.sensors is not None:
+        plant += [f"{leaf.name}:={leaf.default!r}" for leaf in leaves(opts.sensors, "sensors")
+                  if leaf.name != "sensors.name"]
+    policy = brake_policy(opts) if opts.exo else None
+    if policy is not None and policy.uses_joints:
+        plant.append("encoders:=true")
     if opts.brakes is not None:
         b = opts.brakes
         plant += [f"brakes.engage_delay:={b.engage_delay!r}", f"brakes.release_delay:={b.release_delay!r}",
@@ -222,8 +260,12 @@ def node_commands(opts: Options) -> dict[str, list[str]]:
         plant.append(f"brakes.engage_delay:={opts.brake_delay!r}")
     bag = [f"bag:={opts.bag.resolve()}"] if opts.bag else []
     nodes = {"energy_monitor": ros(["summary_period:=0.25"], bag), "planner": ros([], [exo])}
-    if opts.exo:
-        nodes["brake_logic"] = ros([f"debounce:={DEBOUNCE!r}"], ["autostart:=true"])
+    if policy is not None:
+        settings = [f"debounce:={policy.contact_config.debounce!r}"]
+        if policy.uses_joints:
+            own = PolicyConfig.of(policy).predictive
+            settings += [f"{leaf.name}:={leaf.default!r}" for leaf in leaves(own, "predictive")]
+        nodes["brake_logic"] = ros(settings, [f"policy:={policy.kind.value}", "autostart:=true"])
     nodes["plant"] = ros([f"stand_time:={STAND_TIME!r}"], plant)
     return {name: [sys.executable, "-m", registry.lookup(name).qualified_module, *args]
             for name, args in nodes.items()}
@@ -449,19 +491,15 @@ def reference(opts: Options) -> Reference:
     """The plans and the other walker's closed loop for the gait and plant of the run (``--params``)."""
     plant_values = node_parameters(opts.params, "plant")
     request = config_of(GaitRequest, plant_values)
+    sensors, brakes = devices(opts)
     plant_cfg = config_of(PlantConfig, {"stand_time": STAND_TIME, **plant_values})  # as node_commands
-    if opts.brakes is not None:
-        plant_cfg = replace(plant_cfg, brakes=opts.brakes)
-    elif opts.brake_delay is not None:
-        plant_cfg = replace(plant_cfg, brakes=replace(plant_cfg.brakes, engage_delay=opts.brake_delay))
-    run = config_of(PlantRunConfig, plant_values)
-    brakes = replace(config_of(BrakeConfig, node_parameters(opts.params, "brake_logic")), debounce=DEBOUNCE)
+    plant_cfg = replace(plant_cfg, brakes=brakes, seed=opts.seed)
     planner = GaitPlanner()
     _, mine = planner.solve(replace(request, exo=opts.exo), plant_cfg.friction)
     solver, plan = planner.solve(replace(request, exo=not opts.exo), plant_cfg.friction)
     duration = plant_cfg.stand_time + 3.0 * opts.steps * request.step_duration + 5.0
-    loop = LoopConfig(contact_rate=run.contact_rate, steps=opts.steps, duration=duration)
-    result = simulate(solver, plan, plant_cfg, brakes, loop)
+    loop = LoopConfig(steps=opts.steps, duration=duration, seed=opts.seed)
+    result = simulate(solver, plan, plant_cfg, config=loop, sensors=sensors, policy=brake_policy(opts))
     return Reference(plan.case.value, result.mean("W"), result.fallen, mine.W, plan.W)
 
 
@@ -485,8 +523,9 @@ def cmd_launch(args: argparse.Namespace) -> int:
         f"{request.step_duration:g} s, real-time factor {opts.real_time_factor}; ROS domain {domain}; "
         f"node logs in {log_dir}")
     if opts.exo:
-        say(f"brake logic debounce {DEBOUNCE:g} s (noise-free simulated contacts); with its 20 ms default "
-            "the walker falls: the trailing knee is freed too late to push off")
+        policy = brake_policy(opts)
+        say(f"brake logic: {policy.kind.value} policy, debounce {policy.contact_config.debounce:g} s "
+            f"(two insole samples); sensors {devices(opts)[0].name}, brakes {devices(opts)[1].name}")
     previous = signal.signal(signal.SIGTERM, _terminate)
     try:
         procs = start(node_commands(opts), env, log_dir)

@@ -13,8 +13,7 @@ import math
 from dataclasses import replace
 from typing import Any
 
-from exo_cli.options import add_device_args, add_model_args, model_from_args
-from exo_core.brake.machine import BrakeConfig
+from exo_cli.options import add_device_args, add_model_args, add_policy_args, model_from_args
 from exo_core.brake.policies import Policy, PolicyKind
 from exo_core.common.config import check
 from exo_core.common.errors import ExoError
@@ -42,10 +41,7 @@ def add_parsers(sub: Any) -> None:
     p.add_argument("--brake-delay", type=float, default=None, metavar="S",
                    help="brake engagement delay, s (default: the brake profile's, 0 for ideal)")
     add_device_args(p)
-    p.add_argument("--policy", choices=[k.value for k in PolicyKind], default=PolicyKind.CONTACT.value,
-                   help="brake logic (default contact)")
-    p.add_argument("--seed", type=int, default=0,
-                   help="seed of the sensor noise and the brake jitter (default 0)")
+    add_policy_args(p)
     p.add_argument("--campaign-walk", type=int, default=None, metavar="N",
                    help="re-run walk N of `exo campaign --seed SEED` with the same --policy, --sensors, "
                    "--brakes, --steps, --step-length and --step-duration (its randomised L, T, delays, "
@@ -80,12 +76,6 @@ def _campaign_walk(args: argparse.Namespace, model: Any, sensors: Any, brakes: A
     return 0 if result.success else 1
 
 
-def _with_debounce(config: Any, debounce: float) -> Any:
-    if isinstance(config, BrakeConfig):
-        return replace(config, debounce=debounce)
-    return replace(config, contact=replace(config.contact, debounce=debounce))
-
-
 def _num(x: float) -> float | None:
     return None if math.isnan(x) else x
 
@@ -110,7 +100,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     policy = Policy.for_devices(PolicyKind(args.policy), sensors, brakes, solver.biped.l_thigh,
                                 solver.biped.l_shin)
     if args.debounce is not None:
-        policy = replace(policy, config=_with_debounce(policy.config, args.debounce))
+        policy = policy.with_contact(replace(policy.contact_config, debounce=args.debounce))
     elif policy.kind is PolicyKind.CONTACT and args.sensors == "ideal" and args.contact_rate is None:
         policy = Policy.contact()  # the contact logic's own defaults, as before profiles existed
     plant = PlantConfig(brakes=brakes, impulses=ImpulseMode(args.impulses), friction=args.friction,

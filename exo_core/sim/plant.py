@@ -105,7 +105,8 @@ class PlantConfig:
     """Parameters of the simulated plant."""
 
     brakes: BrakeProfile = param(BrakeProfile(), "the knee brakes: delays, jitter, holding torque")
-    seed: int = param(0, "seed of the brakes' delay jitter", "", 0, 2**31 - 1)
+    seed: int = param(0, "seed of the brakes' delay jitter (and, in the plant node, of the sensors' noise)",
+                      "", 0, 2**31 - 1)
     scuff_depth: float = param(SCUFF_DEPTH, "swing-ankle dip below its ground height ignored as scuffing",
                                "m", 0.0, 0.05)
     min_swing_fraction: float = param(0.5, "no touchdown before this fraction of the plan's T", "", 0.0, 1.0)

@@ -49,9 +49,14 @@ class Injection:
 ENCODERS = "encoders"  # the source of the encoder readings (a foot's: "left_foot", "right_foot")
 
 
+def foot_source(leg: Leg) -> str:
+    """The source of a foot's insole readings: ``"<leg>_foot"``."""
+    return f"{leg.value}_foot"
+
+
 def source(sample: FootSample | JointSample) -> str:
-    """Where a reading comes from: ``"<leg>_foot"`` (an insole) or :data:`ENCODERS`."""
-    return f"{sample.leg.value}_foot" if isinstance(sample, FootSample) else ENCODERS
+    """Where a reading comes from: :func:`foot_source` (an insole) or :data:`ENCODERS`."""
+    return foot_source(sample.leg) if isinstance(sample, FootSample) else ENCODERS
 
 
 @dataclass(frozen=True)

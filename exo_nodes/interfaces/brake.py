@@ -18,6 +18,7 @@ exact to the nanosecond for days of running.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
@@ -28,11 +29,24 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Header
 
-from exo_core.brake.machine import Brake, BrakeState, Commands, Event, EventKind, Fault, FootSample, Phase
+from exo_core.brake.machine import (
+    Brake,
+    BrakeState,
+    Commands,
+    Event,
+    EventKind,
+    Fault,
+    FootSample,
+    JointSample,
+    Phase,
+)
 from exo_core.common.types import Leg
 
 PHASE_TOPIC = "exo/brake_state"
 ACK_TOPIC = "exo/brake_ack"
+ENCODER_TOPIC = "exo/encoders"
+#: Joint names of the encoder readings (:func:`encoder_msg`): knee and hip angles, rad.
+ENCODER_NAMES = ("left_knee", "right_knee", "left_hip", "right_hip")
 #: Joint names of the acknowledgement (:func:`ack_msg`), left then right.
 ACK_NAMES = ("left_knee_brake", "right_knee_brake")
 DIAGNOSTICS_TOPIC = "/diagnostics"
@@ -129,22 +143,41 @@ def brake_msg(brake: Brake) -> Bool:
     return Bool(data=brake is Brake.LOCKED)
 
 
-def ack_msg(stamp: int, commands: Commands, msg: JointState | None = None) -> JointState:
-    """``exo/brake_ack``: every input handled up to ``stamp`` (ns, header.stamp), and the commands in force
-    after it: name :data:`ACK_NAMES`, position 1.0 locked / 0.0 free (a brake as a digital joint
-    interface, as ros2_control exposes one). ``msg``: a message to fill in and return (no allocation)."""
+def encoder_msg(sample: JointSample, frame_id: str, stamp: int, msg: JointState | None = None) -> JointState:
+    """``exo/encoders``: the knee and hip angles (rad, :data:`ENCODER_NAMES`) at ``stamp`` (ns).
+    ``msg``: a message to fill in and return."""
+    if msg is None:
+        msg = JointState(name=list(ENCODER_NAMES))
+    msg.header.stamp, msg.header.frame_id = time_msg(stamp), frame_id
+    msg.position = [*sample.knee, *sample.hip]
+    return msg
+
+
+def joint_sample(msg: JointState, base: TimeBase) -> JointSample:
+    """An encoder reading: the angles by name (:data:`ENCODER_NAMES`; NaN when one is missing, which the
+    policy rejects), stamp = header.stamp (relative to ``base``)."""
+    by_name = dict(zip(msg.name, msg.position, strict=False))
+    k = [float(by_name.get(n, math.nan)) for n in ENCODER_NAMES]
+    return JointSample(base.seconds(stamp_ns(msg.header.stamp)), (k[0], k[1]), (k[2], k[3]))
+
+
+def ack_msg(origin: str, stamp: int, commands: Commands, msg: JointState | None = None) -> JointState:
+    """``exo/brake_ack``: the input message ``origin`` (its header.frame_id) stamped ``stamp`` (ns) is
+    handled, and the commands in force after it: name :data:`ACK_NAMES`, position 1.0 locked / 0.0 free (a
+    brake as a digital joint interface, as ros2_control exposes one); header = the input's frame_id and
+    stamp. ``msg``: a message to fill in and return (no allocation)."""
     if msg is None:
         msg = JointState(name=list(ACK_NAMES))
-    msg.header.stamp = time_msg(stamp)
+    msg.header.stamp, msg.header.frame_id = time_msg(stamp), origin
     msg.position = [float(commands.left is Brake.LOCKED), float(commands.right is Brake.LOCKED)]
     return msg
 
 
-def ack_of(msg: JointState) -> tuple[int, dict[Leg, bool]]:
-    """The stamp (ns) and the commands (True: locked) an :func:`ack_msg` carries."""
+def ack_of(msg: JointState) -> tuple[str, int, dict[Leg, bool]]:
+    """The input (frame_id), its stamp (ns) and the commands (True: locked) an :func:`ack_msg` carries."""
     locked = dict(zip(msg.name, msg.position, strict=True))
-    return stamp_ns(msg.header.stamp), {leg: locked[name] >= 0.5 for leg, name in zip(Leg, ACK_NAMES,
-                                                                                        strict=True)}
+    return msg.header.frame_id, stamp_ns(msg.header.stamp), {
+        leg: locked[name] >= 0.5 for leg, name in zip(Leg, ACK_NAMES, strict=True)}
 
 
 def brake_of(msg: Bool) -> Brake:

@@ -27,12 +27,14 @@ from std_msgs.msg import ColorRGBA, Header
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from visualization_msgs.msg import Marker, MarkerArray
 
+from exo_core.brake.machine import FootSample
 from exo_core.common.types import Leg
 from exo_core.docs import leaves
 from exo_core.monitor.references import DSPoint, ReferenceSamples, stick_segments
 from exo_core.sim.lockstep import LockstepPlant, sim_ns
 from exo_core.sim.plant import PlantEvent, PlantEventKind, PlantSample, StepRecord
-from exo_nodes.interfaces.brake import stamp_ns, time_msg
+from exo_core.sim.sensors import ENCODERS, Reading, foot_source
+from exo_nodes.interfaces.brake import ENCODER_NAMES, encoder_msg, stamp_ns, time_msg
 from exo_nodes.interfaces.walk import JOINT_NAMES
 from exo_nodes.runtime.parameters import build_config, config_from_node, to_config_value
 
@@ -90,33 +92,36 @@ def ds_msg(points: Iterable[DSPoint], stamp: Time) -> JointTrajectory:
 
 
 class StateMessages:
-    """The plant's per-tick messages, made once and filled in from each sample (:meth:`fill`; a publish
-    copies the message, so reusing it is safe, and ~10 message objects per tick are not built):
+    """The plant's per-tick messages, made once and filled in (a publish copies the message, so reusing it
+    is safe, and ~10 message objects per tick are not built):
 
-    * ``/clock``: the sample's time;
-    * ``exo/<leg>/foot_wrench``: force.z the vertical ground force (load), force.x the horizontal, N;
+    * ``/clock``: the tick's time (:meth:`fill_clock`);
+    * the sensor readings arriving at the tick (:meth:`fill_reading`): ``exo/<leg>/foot_wrench`` (force.z
+      the insole's reading of the vertical load, force.x the true horizontal ground force, N; stamped at
+      the sampling instant, frame_id ``<leg>_foot``) and ``exo/encoders`` (frame_id ``encoders``);
     * ``exo/joint_states``: angles, rates and torques (brake torques on locked knees, stance ankle).
     """
 
     def __init__(self) -> None:
         self.clock = Clock()
-        self.wrenches = {leg: WrenchStamped(header=Header(frame_id=f"{leg.value}_foot")) for leg in Leg}
+        self.wrenches = {leg: WrenchStamped(header=Header(frame_id=foot_source(leg)))
+                         for leg in Leg}
+        self.encoders = JointState(name=list(ENCODER_NAMES))
         self.joints = JointState(name=list(JOINT_NAMES))
 
-    def fill(self, s: PlantSample) -> None:
-        """Every message stamped at the sample's time, with its values."""
-        self.fill_ground(s.time, s.ground)
-        self.fill_joints(s)
+    def fill_clock(self, t: float) -> None:
+        """``/clock`` at simulated time ``t``."""
+        self.clock.clock = sim_time(t)
 
-    def fill_ground(self, t: float, ground: Mapping[Leg, tuple[float, float]]) -> None:
-        """``/clock`` and the wrenches at simulated time ``t``, from the ground forces (x, y; N) per foot
-        (``Plant.ground``: what the brake logic waits for, sent before the rest of the sample)."""
-        stamp = sim_time(t)
-        self.clock.clock = stamp
-        for leg, msg in self.wrenches.items():
-            msg.header.stamp = stamp
-            fx, fy = ground[leg]
-            msg.wrench.force.x, msg.wrench.force.z = float(fx), float(fy)
+    def fill_reading(self, r: Reading) -> WrenchStamped | JointState:
+        """The message of one sensor reading, filled in."""
+        smp = r.sample
+        if isinstance(smp, FootSample):
+            msg = self.wrenches[smp.leg]
+            msg.header.stamp = sim_time(smp.stamp)
+            msg.wrench.force.x, msg.wrench.force.z = float(r.shear), float(smp.load or 0.0)
+            return msg
+        return encoder_msg(smp, ENCODERS, sim_ns(smp.stamp), self.encoders)
 
     def fill_joints(self, s: PlantSample) -> None:
         """The joint state of the sample."""
@@ -128,7 +133,7 @@ class StateMessages:
 def joint_state_msg(s: PlantSample) -> JointState:
     """``exo/joint_states`` of one sample, as the plant publishes it (:class:`StateMessages`)."""
     msgs = StateMessages()
-    msgs.fill(s)
+    msgs.fill_joints(s)
     return msgs.joints
 
 

@@ -1,12 +1,14 @@
-"""brake_logic: the knee-brake lifecycle node over ``exo_core.brake.machine`` (contract:
-msgs_doc/brake_logic.md).
+"""brake_logic: the knee-brake lifecycle node over a brake policy of ``exo_core.brake.policies`` (contract:
+msgs_doc/brake_logic.md): ``policy`` ``contact`` (the foot loads) or ``predictive`` (also the knee and hip
+encoders on ``exo/encoders`` and the planner's step from ``exo/reference``).
 
-Every contact message is one core ``step``; a timer at ``stale_timeout / 2`` ticks the staleness check.
-After a foot-load step, once both feet have been handled up to a newer stamp than before, the
-acknowledgement (``exo/brake_ack``: that stamp and the commands in force) goes out, after the commands: a
-lockstep simulator (the plant) runs its next tick on it. Commands go out latched on change and on the
-heartbeat topics (on change and every ``heartbeat_period`` of the steady clock, in every state:
-``exo_core.brake.watchdog``), every core event on ``/diagnostics``, and a summary once a second.
+Every input message is one policy ``step``; a timer at ``stale_timeout / 2`` steps it when no input has
+for that long (the staleness check). After each foot-load or encoder step the acknowledgement
+(``exo/brake_ack``: the input's frame_id and stamp, and the commands in force) goes out, after the
+commands: a lockstep simulator (the plant) runs its next tick once every reading it sent is
+acknowledged. Commands go out latched on change and on the heartbeat topics (on change and every
+``heartbeat_period`` of the steady clock, in every state: ``exo_core.brake.watchdog``), every core event
+on ``/diagnostics``, and a summary once a second.
 
 Hot path (contact message -> brake command, bench/bench_brake.py): the brake commands are published
 first, straight from the callback; the phase and the step's /diagnostics events are *reported*
@@ -35,6 +37,7 @@ from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.lifecycle import LifecycleState, TransitionCallbackReturn
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, String
+from trajectory_msgs.msg import JointTrajectory
 
 from exo_core.brake import machine as core
 from exo_core.brake.machine import (
@@ -45,13 +48,19 @@ from exo_core.brake.machine import (
     Event,
     FootSample,
     Inputs,
+    JointSample,
     Phase,
+    StepPlan,
     validate_config,
 )
+from exo_core.brake.policies import Policy, PolicyConfig
 from exo_core.brake.watchdog import HeartbeatConfig
 from exo_core.common.errors import ParameterError
 from exo_core.common.types import Leg
+from exo_core.monitor.references import spec_from_reference
 from exo_nodes.interfaces import brake as bi
+from exo_nodes.interfaces import walk as wi
+from exo_nodes.interfaces.walk_msgs import reference_of
 from exo_nodes.runtime.lifecycle import ExecutorKind, ExoLifecycleNode, run_node
 from exo_nodes.runtime.parameters import config_from_node, declare_config
 
@@ -68,6 +77,7 @@ class BrakeLogic(ExoLifecycleNode):
     def __init__(self) -> None:
         super().__init__("brake_logic")
         declare_config(self, BrakeConfig, validator=validate_config)
+        declare_config(self, PolicyConfig)
         declare_config(self, HeartbeatConfig, read_only=True)
         heartbeat = config_from_node(self, HeartbeatConfig)
         self.status_name = self.get_fully_qualified_name().lstrip("/")
@@ -79,9 +89,10 @@ class BrakeLogic(ExoLifecycleNode):
                            for leg in Leg}
         self.phase = self.create_publisher(String, bi.PHASE_TOPIC, bi.LATCHED_QOS)
         self.ack = self.create_publisher(JointState, bi.ACK_TOPIC, bi.ACK_QOS)
-        self.ack_msg = bi.ack_msg(0, core.SAFE_COMMANDS)  # filled in and published again (no allocation)
-        self.handled: dict[Leg, int] = {}  # ns: the newest foot-load stamp stepped, per foot (while active)
-        self.acked = -1  # ns: the stamp of the last acknowledgement
+        self.ack_msg = bi.ack_msg("", 0, core.SAFE_COMMANDS)  # filled in and published again (no allocation)
+        self.policy = Policy.contact()
+        self.plan: StepPlan | None = None  # the planner's step, given to the policy with the next step
+        self.last_step = 0.0  # s: clock time of the latest step (the watchdog steps after none for a while)
         self.diagnostics = self.create_publisher(DiagnosticArray, bi.DIAGNOSTICS_TOPIC, bi.DIAGNOSTICS_QOS)
         self.config, self.base = BrakeConfig(), bi.TimeBase(0)
         self.state: BrakeState | None = None  # the core's state while active, else None
@@ -104,7 +115,8 @@ class BrakeLogic(ExoLifecycleNode):
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         try:
             self.config = config_from_node(self, BrakeConfig, validator=validate_config)
-            core.check_config(self.config)
+            self.policy = config_from_node(self, PolicyConfig).build(self.config)
+            self.policy.check()
         except ParameterError as exc:
             self.get_logger().error(f"configure: {exc}")
             return TransitionCallbackReturn.FAILURE
@@ -112,13 +124,17 @@ class BrakeLogic(ExoLifecycleNode):
         sub = partial(self.create_subscription, qos_profile=bi.CONTACT_QOS, event_callbacks=matched)
         self.inputs = [sub(WrenchStamped, bi.wrench_topic(leg), partial(self.on_wrench, leg)) for leg in Leg]
         self.inputs += [sub(Bool, bi.contact_topic(leg), partial(self.on_contact, leg)) for leg in Leg]
-        self.get_logger().info("configured: inputs subscribed, both knees locked until activated")
+        if self.policy.uses_joints:
+            self.inputs.append(sub(JointState, bi.ENCODER_TOPIC, self.on_encoders))
+            self.inputs.append(self.create_subscription(JointTrajectory, wi.REFERENCE_TOPIC,
+                                                        self.on_reference, wi.LATCHED_QOS))
+        self.get_logger().info(f"configured ({self.policy.kind.value} policy): inputs subscribed, both knees "
+                               "locked until activated")
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         self.base = bi.TimeBase(self.clock_ns())
-        self.state = core.initial_state(0.0)
-        self.handled, self.acked = {}, -1
+        self.state = self.policy.initial(0.0)
         self.last_tick = self.max_tick_gap = 0.0  # s: the executor's worst delay shows here
         self.ticker = self.create_timer(self.config.stale_timeout / 2, self.on_tick)
         self.apply(self.clock_ns())
@@ -170,8 +186,20 @@ class BrakeLogic(ExoLifecycleNode):
 
     def on_wrench(self, leg: Leg, msg: WrenchStamped) -> None:
         if self.state is not None:
-            stamp = bi.stamp_ns(msg.header.stamp)
-            self.apply(self.clock_ns(), (bi.wrench_sample(leg, msg, self.base),), (leg, stamp))
+            handled = (msg.header.frame_id, bi.stamp_ns(msg.header.stamp))
+            self.apply(self.clock_ns(), (bi.wrench_sample(leg, msg, self.base),), handled=handled)
+
+    def on_encoders(self, msg: JointState) -> None:
+        if self.state is not None:
+            handled = (msg.header.frame_id, bi.stamp_ns(msg.header.stamp))
+            self.apply(self.clock_ns(), joints=(bi.joint_sample(msg, self.base),), handled=handled)
+
+    def on_reference(self, msg: JointTrajectory) -> None:
+        own = self.policy.config
+        legs = getattr(own, "thigh_length", 0.0) + getattr(own, "shin_length", 0.0)
+        spec = spec_from_reference(reference_of(msg), legs)
+        with self.lock:
+            self.plan = StepPlan(spec.step_length, spec.step_duration)
 
     def on_contact(self, leg: Leg, msg: Bool) -> None:
         if self.state is not None:
@@ -183,34 +211,28 @@ class BrakeLogic(ExoLifecycleNode):
             ns = self.clock_ns()
             now = self.base.seconds(ns)
             self.max_tick_gap, self.last_tick = max(self.max_tick_gap, now - self.last_tick), now
-            self.apply(ns)
+            if now - self.last_step >= self.policy.watchdog_period - 1e-9:  # no input stepped it for a while
+                self.apply(ns)
 
-    def apply(self, ns: int, samples: tuple[FootSample, ...] = (),
-              handled: tuple[Leg, int] | None = None) -> None:
-        """One core step at clock time ``ns``: the brake commands now, then the acknowledgement if
-        ``handled`` (the foot and stamp, ns, of a foot-load sample) completes a newer stamp on both feet;
-        phase and events reported later."""
+    def apply(self, ns: int, samples: tuple[FootSample, ...] = (), joints: tuple[JointSample, ...] = (),
+              handled: tuple[str, int] | None = None) -> None:
+        """One policy step at clock time ``ns``: the brake commands now, then the acknowledgement of
+        ``handled`` (the input's frame_id and stamp, ns); phase and events reported later."""
         with self.lock:
             if self.state is None:  # halted by the main thread since the callback started
                 return
             overdue = bool(self.pending) and time.monotonic() - self.pending_since > REPORT_LATE
-            self.state, commands, events = core.step(self.state, Inputs(self.base.seconds(ns), samples),
-                                                     self.config)
+            now = self.base.seconds(ns)
+            inputs = Inputs(now, samples, joints, self.plan)
+            self.state, commands, events = self.policy.step(self.state, inputs)
+            self.plan, self.last_step = None, now
             self.publish_commands(commands, report=overdue)
             if handled is not None:
-                self.acknowledge(*handled)
+                self.ack.publish(bi.ack_msg(*handled, commands, self.ack_msg))
             if events:
                 self.queue((ns, events, self.state))
             if self.pending and self.reporter.is_canceled():
                 self.reporter.reset()  # one shot: report() cancels it
-
-    def acknowledge(self, leg: Leg, stamp: int) -> None:
-        """Publish ``exo/brake_ack`` if both feet are now handled up to a stamp newer than the last one."""
-        self.handled[leg] = max(stamp, self.handled.get(leg, stamp))
-        covered = min(self.handled.values()) if len(self.handled) == len(Leg) else -1
-        if covered > self.acked and self.sent is not None:
-            self.acked = covered
-            self.ack.publish(bi.ack_msg(covered, self.sent, self.ack_msg))
 
     def on_heartbeat(self) -> None:
         with self.lock:

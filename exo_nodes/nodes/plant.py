@@ -1,17 +1,19 @@
 """plant: the simulated walker in simulated time, the clock of the graph (contract: msgs_doc/plant.md).
 
 Solves its own plan from the gait parameters (the planner's, so both agree) and walks it with
-:class:`exo_core.sim.lockstep.LockstepPlant`: per tick of ``1 / contact_rate`` simulated seconds it
-publishes ``/clock``, the foot wrenches, the joint states (markers at ~30 Hz), and on ``/diagnostics``
-the plant's events and each completed step. With the exoskeleton and ``lockstep`` each tick waits for
-the brake logic's acknowledgement of the last (``exo/brake_ack``, which carries its commands;
-exo_core.sim.lockstep); otherwise brake commands act as they arrive on their latched topics (the
-brakes' own delays aside). Ticks run on a steady-clock timer, paced at ``real_time_factor``. With the
-exoskeleton the walk starts once the brake logic is there (its latched commands received, the wrench
-topics subscribed, with lockstep its acknowledgement matched) and ``paused`` is false. The planner's
-``exo/reference`` gives (L, T): a different one is re-solved here, warm-started, and walked from the next
-step (re-solving stops simulated time meanwhile); its difference from this solution is logged. After a
-fall or the last of ``steps`` the plant stops integrating and republishes the last state once a second.
+:class:`exo_core.sim.lockstep.LockstepPlant` through its simulated sensors (``sensors.*``: a device
+profile): per tick, from one sensor instant to the next, it publishes ``/clock``, the sensor readings
+that arrive then (the insoles' foot wrenches, with ``encoders`` the knee and hip encoders), the joint
+states (markers at ~30 Hz), and on ``/diagnostics`` the plant's events and each completed step. With the
+exoskeleton and ``lockstep`` each tick waits until the brake logic has acknowledged every reading sent
+(``exo/brake_ack``, which carries its commands; exo_core.sim.lockstep); otherwise brake commands act as
+they arrive on their latched topics (the brakes' own delays aside). Ticks run on a steady-clock timer,
+paced at ``real_time_factor``. With the exoskeleton the walk starts once the brake logic is there (its
+latched commands received, the sensor topics subscribed, with lockstep its acknowledgement matched) and
+``paused`` is false. The planner's ``exo/reference`` gives (L, T): a different one is re-solved here,
+warm-started, and walked from the next step (re-solving stops simulated time meanwhile); its
+difference from this solution is logged. After a fall or the last of ``steps`` the plant stops
+integrating and republishes the last state once a second.
 """
 
 from __future__ import annotations
@@ -46,6 +48,7 @@ from exo_core.monitor.references import (
 )
 from exo_core.sim.lockstep import LockstepPlant, Pacer, PlantRunConfig, Tick
 from exo_core.sim.plant import Plant, PlantConfig, PlantSample
+from exo_core.sim.sensors import ENCODERS, Reading, foot_source, source
 from exo_nodes.interfaces import brake as bi
 from exo_nodes.interfaces import walk as wi
 from exo_nodes.interfaces import walk_msgs as m
@@ -86,6 +89,10 @@ class PlantNode(Node):
         self.clock = pub(ClockMsg, wi.CLOCK_TOPIC, wi.CLOCK_QOS)
         self.joints = pub(JointState, wi.JOINT_STATES_TOPIC, wi.STREAM_QOS)
         self.wrenches = {leg: pub(WrenchStamped, bi.wrench_topic(leg), wi.STREAM_QOS) for leg in Leg}
+        self.inputs = {foot_source(leg): pub_ for leg, pub_ in self.wrenches.items()}  # by reading source
+        if self.run.encoders:
+            self.inputs[ENCODERS] = pub(JointState, bi.ENCODER_TOPIC, wi.STREAM_QOS)
+        self.last_readings: list = []  # the last tick's readings (sent again for a late brake logic)
         self.markers = pub(MarkerArray, wi.MARKERS_TOPIC, wi.STREAM_QOS)
         self.ds = pub(JointTrajectory, wi.DS_APPLIED_TOPIC, wi.EVENT_QOS)
         self.diagnostics = pub(DiagnosticArray, bi.DIAGNOSTICS_TOPIC, bi.DIAGNOSTICS_QOS)
@@ -107,8 +114,8 @@ class PlantNode(Node):
             self.on_timer()
 
     def on_ack(self, msg: JointState) -> None:
-        stamp, commands = bi.ack_of(msg)
-        self.sim.acknowledge(stamp, commands, time.monotonic())
+        origin, stamp, commands = bi.ack_of(msg)
+        self.sim.acknowledge(origin, stamp, commands, time.monotonic())
         self.on_timer()
 
     def on_reference(self, msg: JointTrajectory) -> None:
@@ -146,10 +153,9 @@ class PlantNode(Node):
     def ready(self, now: float) -> bool:
         if not self.started and not self.run.paused and (not self.request.exo or (
                 set(self.sim.received) == set(Leg)
-                and all(p.get_subscription_count() for p in self.wrenches.values())
+                and all(p.get_subscription_count() for p in self.inputs.values())
                 and (not self.sim.lockstep or self.acks.get_publisher_count()))):
-            self.started = True
-            self.publish_state(markers=True)  # the state at the start again, for those who joined since
+            self.started = True  # the first tick publishes the state at the start again, with its readings
             self.pacer.restart(now, self.sim.plant.time)
             how = "in lockstep with" if self.sim.lockstep else "without lockstep to"
             self.get_logger().info(f"walking ({how} the brake logic)" if self.request.exo else "walking")
@@ -171,7 +177,11 @@ class PlantNode(Node):
         self.walk_wall, self.last_wall = self.walk_wall + now - self.last_wall, now
 
     def publish_tick(self, tick: Tick) -> None:
-        sample = self.publish_state(tick.markers)
+        msgs = self.messages
+        msgs.fill_clock(tick.stop.time)
+        self.clock.publish(msgs.clock)
+        self.publish_readings(tick.readings)  # what the brake logic answers: first, the rest after
+        sample = self.publish_state(tick.markers, clock=False)
         for r in tick.records:
             if r.applied is not None:  # None: no feasible double support (the fall is reported below)
                 self.ds.publish(m.ds_msg(ds_points(r.applied, r.stance), m.sim_time(r.applied.t_touchdown)))
@@ -183,12 +193,16 @@ class PlantNode(Node):
         if statuses:
             self.diagnostics.publish(m.diagnostics(sample.time, statuses))
 
-    def publish_state(self, markers: bool) -> PlantSample:
+    def publish_readings(self, readings: list[Reading]) -> None:
+        for r in readings:
+            self.inputs[source(r.sample)].publish(self.messages.fill_reading(r))
+        self.last_readings = readings
+
+    def publish_state(self, markers: bool, clock: bool = True) -> PlantSample:
         plant, msgs = self.sim.plant, self.messages
-        msgs.fill_ground(plant.time, plant.ground())  # what the brake logic answers: first, the rest after
-        self.clock.publish(msgs.clock)
-        for leg, pub in self.wrenches.items():
-            pub.publish(msgs.wrenches[leg])
+        if clock:
+            msgs.fill_clock(plant.time)
+            self.clock.publish(msgs.clock)
         sample = plant.sample()
         msgs.fill_joints(sample)
         self.joints.publish(msgs.joints)
@@ -200,9 +214,11 @@ class PlantNode(Node):
         return m.summary_status(self.status, self.sim, self.started, self.walk_wall)
 
     def on_summary(self) -> None:
-        # the last state again; or the first, for a brake logic activated late (it acknowledged nothing)
-        if not self.sim.running or (self.started and self.sim.lockstep and self.sim.acked is None):
+        if not self.sim.running:  # the last state again
             self.publish_state(markers=True)
+        elif self.started and self.sim.lockstep and self.sim.acked is None:  # a brake logic activated late
+            self.publish_state(markers=True)
+            self.publish_readings(self.last_readings)
         self.diagnostics.publish(m.diagnostics(self.sim.plant.time, [self.summary()]))
 
     def on_exit(self, reason: str) -> None:

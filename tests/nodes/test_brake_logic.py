@@ -252,14 +252,16 @@ def test_brake_commands_go_out_first_phase_and_events_reported_after_in_order(
         context.destroy()
 
 
-def test_acknowledgement_covers_both_feet_and_follows_the_commands(
+def test_every_reading_is_acknowledged_after_its_commands(
         ros_domain: int, monkeypatch: pytest.MonkeyPatch) -> None:
-    """In-process, not spun: ``exo/brake_ack`` goes out once both feet are handled up to a newer stamp (the
-    older of their newest), after the brake commands of that step and with the commands in force; never for
-    an older stamp, never outside ``active``, and afresh after a re-activation."""
+    """In-process, not spun: ``exo/brake_ack`` goes out for every foot-load (and, with ``predictive``,
+    encoder) message handled, with that message's frame_id and stamp, after the brake commands of its step
+    and with the commands in force; a rejected message is handled too (its fault locks both); nothing
+    outside ``active``."""
     import rclpy
     import rclpy.node
 
+    from exo_core.brake.machine import JointSample
     from exo_nodes.nodes.brake_logic import BrakeLogic
 
     context = rclpy.Context()
@@ -280,27 +282,32 @@ def test_acknowledgement_covers_both_feet_and_follows_the_commands(
 
         def wrench(leg: Leg, load: float, ms: int) -> list[tuple[str, object]]:
             n = len(sent)
-            node.on_wrench(leg, bi.wrench_msg(load, t0 + ms * 1_000_000, "foot"))
+            node.on_wrench(leg, bi.wrench_msg(load, t0 + ms * 1_000_000, f"{leg.value}_foot"))
             return sent[n:]
 
-        def ack(ms: int, left: bool, right: bool) -> tuple[str, object]:
-            return "ack", (t0 + ms * 1_000_000, {Leg.LEFT: left, Leg.RIGHT: right})
+        def ack(origin: str, ms: int, left: bool, right: bool) -> tuple[str, object]:
+            return "ack", (origin, t0 + ms * 1_000_000, {Leg.LEFT: left, Leg.RIGHT: right})
 
-        assert wrench(Leg.LEFT, 800.0, 1) == []  # the right foot not handled yet
-        assert wrench(Leg.RIGHT, 800.0, 1) == [ack(1, True, True)]
-        assert wrench(Leg.LEFT, 10.0, 2) == [("left", False)]  # the commands now, the ack when both are at 2
-        assert wrench(Leg.LEFT, 10.0, 3) == []
-        assert wrench(Leg.RIGHT, 800.0, 3) == [ack(3, False, True)]  # the older of 3 and 3
-        # an older stamp: a fault for the core (both locked at once), no acknowledgement
-        assert wrench(Leg.RIGHT, 800.0, 2) == [("left", True)]
+        assert wrench(Leg.LEFT, 800.0, 1) == [ack("left_foot", 1, True, True)]
+        assert wrench(Leg.RIGHT, 800.0, 1) == [ack("right_foot", 1, True, True)]
+        assert wrench(Leg.LEFT, 10.0, 2) == [("left", False), ack("left_foot", 2, False, True)]  # after
+        assert wrench(Leg.RIGHT, 800.0, 3) == [ack("right_foot", 3, False, True)]
+        # an older stamp: a fault for the core (both locked at once), acknowledged with its own stamp
+        assert wrench(Leg.RIGHT, 800.0, 2) == [("left", True), ack("right_foot", 2, True, True)]
         assert node.trigger_deactivate() == TransitionCallbackReturn.SUCCESS
         n = len(sent)
-        node.on_wrench(Leg.LEFT, bi.wrench_msg(800.0, t0 + 4_000_000, "foot"))  # inactive: ignored
-        node.on_wrench(Leg.RIGHT, bi.wrench_msg(800.0, t0 + 4_000_000, "foot"))
+        node.on_wrench(Leg.LEFT, bi.wrench_msg(800.0, t0 + 4_000_000, "left_foot"))  # inactive: ignored
         assert [s for s in sent[n:] if s[0] == "ack"] == []
-        assert node.trigger_activate() == TransitionCallbackReturn.SUCCESS
-        t0 = node.base.origin_ns  # a new time base: the acknowledgements start again
-        assert wrench(Leg.LEFT, 800.0, 1) == [] and wrench(Leg.RIGHT, 800.0, 1) == [ack(1, True, True)]
+        assert node.trigger_cleanup() == TransitionCallbackReturn.SUCCESS
+        node.set_parameters([rclpy.parameter.Parameter("policy", value="predictive")])
+        for step in (node.trigger_configure, node.trigger_activate):
+            assert step() == TransitionCallbackReturn.SUCCESS
+        assert node.policy.uses_joints and any(s.topic_name == "/" + bi.ENCODER_TOPIC for s in node.inputs)
+        t0 = node.base.origin_ns
+        n = len(sent)
+        reading = JointSample(0.0, (0.1, 0.0), (0.2, -0.2))
+        node.on_encoders(bi.encoder_msg(reading, "encoders", t0 + 5_000_000))
+        assert sent[n:] == [ack("encoders", 5, True, True)]  # no plan yet: the policy holds both locked
     finally:
         node.destroy_node()
         rclpy.try_shutdown(context=context)

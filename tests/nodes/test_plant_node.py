@@ -131,6 +131,32 @@ def test_exo_graph_walks_as_the_closed_loop(ros, processes: Processes) -> None:
         assert stop(proc).clean
 
 
+def test_predictive_policy_with_encoders_walks_as_the_closed_loop(ros, processes: Processes) -> None:
+    """The plant publishes the encoders, the brake node runs ``predictive`` on them and the planner's step
+    (exo/reference), both are acknowledged: the walk is the closed loop's with the same policy."""
+    from exo_core.brake.policies import Policy, PolicyConfig, PolicyKind
+    from exo_core.devices.profiles import BrakeProfile, SensorProfile
+    from exo_core.docs import leaves
+
+    solver, plan = GaitPlanner().solve(GaitRequest())
+    policy = Policy.for_devices(PolicyKind.PREDICTIVE, SensorProfile(), BrakeProfile(), solver.biped.l_thigh,
+                                solver.biped.l_shin)
+    want = simulate(solver, plan, PlantConfig(), config=LoopConfig(steps=3), policy=policy)
+    assert want.success
+    own = [a for leaf in leaves(PolicyConfig.of(policy).predictive, "predictive")
+           for a in ("-p", f"{leaf.name}:={leaf.default!r}")]
+    obs = Observer(ros)
+    processes.node("planner", "-p", "use_sim_time:=true")
+    brakes = processes.node("brake_logic", *BRAKE_ARGS, "-p", "policy:=predictive", *own)
+    plant = processes.node("plant", "-p", "steps:=3", "-p", "encoders:=true", *FAST)
+    obs.start()
+    assert_steps_equal(obs.steps(3), want, rel=1e-12)
+    summary = obs.summary("walked 3 steps")
+    assert summary["lockstep"] == "True" and summary["lockstep.released"] == "False", summary
+    for proc in (plant, brakes):
+        assert stop(proc).clean
+
+
 def test_biped_alone_walks_without_a_brake_node(ros, processes: Processes) -> None:
     want = reference(False, 3)
     obs = Observer(ros)
@@ -218,11 +244,12 @@ def test_parameters_at_run_time_and_start_up(ros, processes: Processes) -> None:
     [(ok, reason)] = obs.set(real_time_factor=2000.0)
     assert not ok and "real_time_factor" in reason
     assert stop(plant).clean
-    bad = processes.node("plant", "-p", "contact_rate:=5.0", name="bad_plant")
+    bad = processes.node("plant", "-p", "sensors.insole.rate:=5.0", name="bad_plant")
     assert bad.popen.wait(60) == 2
     err = bad.stderr()
     assert "Traceback" not in err
-    assert err.strip().splitlines()[-1].endswith("error: contact_rate must be in [10, 20000] Hz, got 5.0.")
+    last = err.strip().splitlines()[-1]
+    assert last.endswith("error: sensors.insole.rate must be in [10, 20000] Hz, got 5.0.")
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])

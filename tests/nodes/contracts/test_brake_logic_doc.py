@@ -78,7 +78,7 @@ def _call(node, srv_type, name: str, request):
 
 def test_live_node_matches_the_doc(ros, processes: Processes) -> None:
     publications, subscriptions = topics("Publications"), topics("Subscriptions")
-    proc = processes.node(NODE, "-p", "autostart:=true")
+    proc = processes.node(NODE, "-p", "autostart:=true", "-p", "policy:=predictive")  # every subscription
     node = ros.node("doc_checker")
 
     def graph() -> tuple[dict[str, list[str]], dict[str, list[str]]] | None:
@@ -115,5 +115,5 @@ def test_live_node_matches_the_doc(ros, processes: Processes) -> None:
         names=list(documented))).values
     live = {n: docs.format_value(parameter_value_to_python(v))
             for n, v in zip(documented, values, strict=True)}
-    assert live == {**documented, "autostart": "true"}  # set on the command line, every other a default
+    assert live == {**documented, "autostart": "true", "policy": "predictive"}  # set; every other a default
     assert stop(proc).clean
