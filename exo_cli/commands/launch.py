@@ -290,6 +290,7 @@ class Seen:
     monitor: dict[str, str] = field(default_factory=dict)  # the monitor's latest summary values
     monitor_message: str = ""
     fall: str | None = None
+    fall_time: float | None = None  # s of simulated time (the plant's fall event)
     plant_summary: str = ""
     brake_faults: list[str] = field(default_factory=list)  # "<fault> at <t> s: <reason>", restarts excluded
     startup: dict[str, float] = field(default_factory=dict)  # node -> s from its start to its "ready"
@@ -348,7 +349,7 @@ class Watcher:
                     if kind == "step":
                         s.plant_steps[int(float(values["step"]))] = values
                     elif kind == "event" and values.get("kind") == "fall" and s.fall is None:
-                        s.fall = status.message
+                        s.fall, s.fall_time = status.message, float(values["time"])
                     elif kind == "summary":
                         s.plant_summary = status.message
                         if values.get("fallen") and s.fall is None:
@@ -619,7 +620,7 @@ def report(opts: Options, seen: Seen, outcome: str, why: str, wall: float, probl
     ref = reference(opts) if rows and outcome == "ok" else None
     monitor = {k: v for k, v in seen.monitor.items() if not k.startswith("publishers.")}
     doc: dict[str, Any] = {"case": "exo" if opts.exo else "alone", "outcome": outcome, "reason": why or None,
-                           "steps": rows, "W_mean": _num(mean), "wall_time": wall, "problems": problems,
+                           "fell_at": seen.fall_time if outcome == "fell" else None, "steps": rows, "W_mean": _num(mean), "wall_time": wall, "problems": problems,
                            "brake_faults": seen.brake_faults, "startup": seen.startup,
                            "monitor": monitor, "bag": str(opts.bag) if opts.bag else None,
                            "logs": str(log_dir)}

@@ -138,11 +138,27 @@ def test_launch_biped_alone(ros_domain: int) -> None:
     print(f"\nexo launch --steps 2 --no-exo: {took:.1f} s")
 
 
-def test_a_late_brake_is_a_fall_exit_1_and_in_the_bag(ros_domain: int, tmp_path: Path) -> None:
+def test_realistic_devices_fall_as_in_the_closed_loop_exit_1_and_in_the_bag(ros_domain: int,
+                                                                           tmp_path: Path) -> None:
+    """200 Hz insoles with latency, noise and dropouts, electromagnetic brakes, the predictive policy: the
+    graph falls where ``exo simulate`` falls for the same seed (the paper's impulsive double support
+    admits no brake delay: docs/devices.md), exit 1, and the bag holds the fall."""
+    from exo_cli.commands.launch import brake_policy, devices, options_of
+    from exo_cli.main import build_parser
+
     bag = tmp_path / "fall"
-    rc, doc, err, took = launch("--steps", "3", "--brake-delay", "0.1", "--bag", str(bag))
+    args = ["--steps", "3", "--sensors", "insole-200", "--brakes", "em-brake", "--policy", "predictive",
+            "--seed", "3"]
+    rc, doc, err, took = launch(*args, "--bag", str(bag))
     assert rc == 1 and doc["outcome"] == "fell" and doc["reason"], err
     assert "the walker fell" in err
+    opts = options_of(build_parser().parse_args(["launch", *args]))
+    sensors, brakes = devices(opts)
+    solver = GaitSolver(ModelParams(), Case.EXO)
+    plant = PlantConfig(stand_time=STAND_TIME, brakes=brakes, seed=3)
+    want = simulate(solver, solver.solve(GaitSpec(0.5, 0.45)), plant, config=LoopConfig(steps=3, seed=3),
+                    sensors=sensors, policy=brake_policy(opts))
+    assert want.fallen == doc["reason"] and doc["fell_at"] == pytest.approx(want.time, abs=1e-9)
     b = open_bag(bag)
     statuses = [s for m in b.messages(["/diagnostics"]) for s in b.decode(m).status
                 if s.name.startswith("plant")]
@@ -151,7 +167,7 @@ def test_a_late_brake_is_a_fall_exit_1_and_in_the_bag(ros_domain: int, tmp_path:
     fallen = {v["fallen"] for v in values if v.get("fallen")}  # the plant's summaries after the fall
     assert set(falls) <= {doc["reason"]} and fallen == {doc["reason"]}
     assert all(s.level == 2 for s, v in zip(statuses, values, strict=True) if v.get("fallen"))  # ERROR
-    print(f"\nexo launch --brake-delay 0.1: {took:.1f} s; {doc['reason']}")
+    print(f"\nexo launch {' '.join(args)}: {took:.1f} s; {doc['reason']}")
 
 
 def test_sigterm_to_the_launch_stops_every_node(ros_domain: int) -> None:
@@ -183,6 +199,8 @@ def test_sigterm_to_the_launch_stops_every_node(ros_domain: int) -> None:
     (["--steps", "0"], "--steps must be in [1, 100000]"),
     (["--brake-delay", "0.7"], "--brake-delay must be in [0, 0.5] s"),
     (["--brakes", "no-such-brake"], "--brakes 'no-such-brake' is neither a shipped brakes profile"),
+    (["--sensors", "no-such-insole"], "--sensors 'no-such-insole' is neither a shipped sensors profile"),
+    (["--seed", "-1"], "--seed must be in [0, 2147483647]"),
     (["--real-time-factor", "fast"], "--real-time-factor must be in (0, 1000] or 'max'"),
     (["--params", "/nonexistent/params.yaml"], "cannot be read as YAML"),
 ])
@@ -222,3 +240,25 @@ def test_brakes_profile_sets_the_plants_brake_parameters_and_the_reference() -> 
         "brakes.holding_torque:=190.0"]
     plain = node_commands(options_of(parse(["launch", "--brake-delay", "0.01"])))["plant"]
     assert [a for a in plain if a.startswith("brakes.")] == ["brakes.engage_delay:=0.01"]
+
+
+def test_sensors_and_policy_set_the_plant_and_the_brake_logic() -> None:
+    """``--sensors`` gives the plant every field of the profile, ``--policy predictive`` the plant's encoders
+    and the brake logic its policy with ``Policy.for_devices``'s settings (no DDS: the command lines)."""
+    from exo_cli.commands.launch import brake_policy, node_commands, options_of
+    from exo_cli.main import build_parser
+    from exo_core.brake.policies import PolicyKind
+
+    opts = options_of(build_parser().parse_args(["launch", "--sensors", "insole-200", "--brakes", "em-brake",
+                                                 "--policy", "predictive", "--seed", "7"]))
+    cmds = node_commands(opts)
+    plant, brake = cmds["plant"], cmds["brake_logic"]
+    assert "sensors.insole.rate:=200.0" in plant and "sensors.insole.latency:=0.002" in plant
+    assert "encoders:=true" in plant and "seed:=7" in plant
+    assert "policy:=predictive" in brake and "debounce:=0.01" in brake  # two 200 Hz samples
+    policy = brake_policy(opts)
+    lead = getattr(policy.config, "lock_lead", None)
+    assert policy.kind is PolicyKind.PREDICTIVE and lead and f"predictive.lock_lead:={lead!r}" in brake
+    contact = node_commands(options_of(build_parser().parse_args(["launch"])))
+    assert "encoders:=true" not in contact["plant"] and "policy:=contact" in contact["brake_logic"]
+    assert "debounce:=0.002" in contact["brake_logic"]
