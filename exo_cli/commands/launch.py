@@ -620,7 +620,8 @@ def report(opts: Options, seen: Seen, outcome: str, why: str, wall: float, probl
     ref = reference(opts) if rows and outcome == "ok" else None
     monitor = {k: v for k, v in seen.monitor.items() if not k.startswith("publishers.")}
     doc: dict[str, Any] = {"case": "exo" if opts.exo else "alone", "outcome": outcome, "reason": why or None,
-                           "fell_at": seen.fall_time if outcome == "fell" else None, "steps": rows, "W_mean": _num(mean), "wall_time": wall, "problems": problems,
+                           "fell_at": seen.fall_time if outcome == "fell" else None, "steps": rows,
+                           "W_mean": _num(mean), "wall_time": wall, "problems": problems,
                            "brake_faults": seen.brake_faults, "startup": seen.startup,
                            "monitor": monitor, "bag": str(opts.bag) if opts.bag else None,
                            "logs": str(log_dir)}
