@@ -52,8 +52,13 @@ $(INSTALLED): $(STAMP) $(SOURCES)
 
 venv: $(INSTALLED)
 
+# The realistic devices first (they fall: the paper's impulsive double support admits no brake delay,
+# docs/devices.md), then the same graph with ideal devices, where the predictive policy walks the plan.
 demo: venv
-	$(VENV)/bin/exo launch --steps 10
+	@echo "== 200 Hz insoles and electromagnetic brakes (docs/devices.md): the walker falls =="
+	-$(VENV)/bin/exo launch --steps 10 --sensors insole-200 --brakes em-brake --policy predictive
+	@echo "== ideal sensors and brakes, the same predictive policy =="
+	$(VENV)/bin/exo launch --steps 10 --policy predictive
 
 # The tests import the source tree, which has a Numba cache of its own: warm it first (~1 s when warm).
 test: venv

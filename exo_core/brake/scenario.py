@@ -12,6 +12,9 @@ Format (one YAML mapping; times in s from the scenario start, loads in N)::
     description: >                             # required: what it exercises and what must happen
       ...
     config: {min_swing_time: 0.2}              # optional BrakeConfig overrides (range-checked)
+    policy: predictive                         # optional: contact (default) or predictive
+    predictive: {lock_angle: 0.05}             # optional PredictiveSettings overrides (predictive only)
+    plan: {step_length: 0.5, step_duration: 0.6}  # the planner's step (predictive: given at t = 0)
     tick_period: 0.01                          # optional: the pure runner's staleness-timer period
     duration: 4.0                              # optional: run until (default: last message/expectation)
     samples:                                   # applied in order; the result is sorted by t
@@ -20,8 +23,10 @@ Format (one YAML mapping; times in s from the scenario start, loads in N)::
       - hold: {leg: right, start: 2.0, end: 2.5, load: 0}    # one foot, constant load or contact
       - {t: 1.5, leg: left, load: .nan}                      # one message (stamp: defaults to t)
       - {t: 1.6, leg: left, contact: true, stamp: 1.55}
+      - joints: {t: 1.7, left_knee: .nan}                    # one encoder message (angles default 0 rad)
       - set: {leg: right, start: 1.6, end: 1.63, load: 150}  # change messages listed so far, [start, end)
       - drop: {leg: both, start: 3.0, end: 3.2}              # remove messages listed so far, [start, end)
+                                                             # (leg: left, right, both, encoders or all)
       - restart: {t: 2.3}                                    # the brake logic restarts at t
     expect:
       - {t: 1.1, within: 0.03, left: unlocked, right: locked, phase: right_stance, until: 1.6}
@@ -37,7 +42,11 @@ in each double support the load moves linearly from the old stance foot to the n
 the walk starts and ends with both feet at load/2 and lasts ``steps T + D``. ``chatter`` (s)
 makes every landing foot bounce for that long after touchdown: alternate half-periods of
 ``chatter_period`` at max(ramp, ``chatter_load``) and at 0. ``noise`` adds a seeded uniform
-noise in [-noise, noise] N.
+noise in [-noise, noise] N. With ``encoders: true`` a walk also gives the knee and hip encoders at
+``encoder_rate_hz`` (straight legs scissoring: the hips swing the thighs from -a to +a over each swing,
+the swing knee flexes by ``knee_flexion`` sin(pi u) at swing fraction u, both knees straight while
+standing and in double support, where the ankles are ``step_length`` apart (sin a = L / 2 l, l the
+policy's thigh + shin)).
 
 Expectations: a *state* expectation (any of ``left``, ``right``, ``phase``) passes when the
 commands match at some time in ``[t, t + within]`` (the state at a time is the latest output
@@ -73,11 +82,12 @@ from exo_core.brake.machine import (
     Fault,
     FootSample,
     Inputs,
+    JointSample,
     Phase,
+    StepPlan,
     check_config,
-    initial_state,
-    step,
 )
+from exo_core.brake.policies import Policy, PolicyConfig, PolicyKind
 from exo_core.common.config import from_mapping, param, read_yaml, spec_of
 from exo_core.common.errors import ExoError, ParameterError
 from exo_core.common.types import Leg
@@ -112,6 +122,8 @@ class Stand:
     rate_hz: float = param(200.0, "sample rate per foot", "Hz", 1.0, 2000.0)
     noise: float = param(0.0, "uniform noise amplitude", "N", 0.0, 500.0)
     seed: float = param(0, "noise seed", "", 0, 2**31)
+    encoders: bool = param(False, "also the knee and hip encoders (all angles 0: straight, feet together)")
+    encoder_rate_hz: float = param(1000.0, "encoder sample rate", "Hz", 1.0, 5000.0)
 
 
 @dataclass(frozen=True)
@@ -131,6 +143,10 @@ class Walk:
     chatter: float = param(0.0, "heel-strike chatter after every touchdown", "s", 0.0, 0.2)
     chatter_load: float = param(300.0, "load of the chatter bounces", "N", 0.0, 5000.0)
     chatter_period: float = param(0.02, "period of the chatter bounces", "s", 0.001, 0.2)
+    encoders: bool = param(False, "also the knee and hip encoders (module docstring)")
+    encoder_rate_hz: float = param(1000.0, "encoder sample rate", "Hz", 1.0, 5000.0)
+    step_length: float = param(0.5, "ankle-to-ankle distance at each touchdown (encoders)", "m", 0.05, 1.5)
+    knee_flexion: float = param(0.6, "largest swing-knee flexion (encoders)", "rad", 0.0, 1.5)
 
     @property
     def period(self) -> float:
@@ -161,6 +177,18 @@ class Walk:
 
 
 @dataclass(frozen=True)
+class JointsAt:
+    """One encoder message at scenario time ``t`` (NaN/inf allowed: fault injection)."""
+
+    t: float = param(0.0, "publication time", "s", 0.0, 1e5)
+    stamp: float | None = param(None, "sensor stamp (default: t)", "s", -1e5, 1e5)
+    left_knee: float = param(0.0, "left knee angle", "rad")
+    right_knee: float = param(0.0, "right knee angle", "rad")
+    left_hip: float = param(0.0, "left hip angle", "rad")
+    right_hip: float = param(0.0, "right hip angle", "rad")
+
+
+@dataclass(frozen=True)
 class SetValues:
     """Give the messages of one foot listed so far in ``[start, end)`` another load or contact."""
 
@@ -180,11 +208,13 @@ class Hold(SetValues):
 
 @dataclass(frozen=True)
 class Drop:
-    """Remove the messages of ``legs`` listed so far in ``[start, end)`` (a sensor dropout)."""
+    """Remove the messages of ``legs`` (and the encoders' with ``encoders``) listed so far in
+    ``[start, end)`` (a sensor dropout)."""
 
     legs: tuple[Leg, ...]
     start: float
     end: float
+    encoders: bool = False
 
 
 @dataclass(frozen=True)
@@ -194,7 +224,7 @@ class RestartAt:
     t: float = param(0.0, "restart time", "s", 0.0, 1e5)
 
 
-Item: TypeAlias = Single | Stand | Walk | SetValues | Drop | RestartAt  # Hold is a SetValues
+Item: TypeAlias = Single | JointsAt | Stand | Walk | SetValues | Drop | RestartAt  # Hold is a SetValues
 
 
 # --- expanded messages ----------------------------------------------------------------------------------
@@ -202,10 +232,15 @@ Item: TypeAlias = Single | Stand | Walk | SetValues | Drop | RestartAt  # Hold i
 
 @dataclass(frozen=True)
 class Message:
-    """A contact message to publish at scenario time ``t`` (its stamp is ``sample.stamp``)."""
+    """A contact or encoder message to publish at scenario time ``t`` (its stamp is ``sample.stamp``)."""
 
     t: float
-    sample: FootSample
+    sample: FootSample | JointSample
+
+    @property
+    def leg(self) -> Leg | None:
+        """The foot of a contact message (None: the encoders)."""
+        return self.sample.leg if isinstance(self.sample, FootSample) else None
 
 
 @dataclass(frozen=True)
@@ -281,6 +316,32 @@ def _walk(w: Walk) -> Values:
     return _noisy(out, w.noise, w.seed)
 
 
+def _joints(w: Walk, leg_length: float) -> list[JointSample]:
+    """The encoder readings of a walk (module docstring)."""
+    a = math.asin(min(1.0, w.step_length / (2.0 * leg_length)))
+    n = int(w.steps)
+    out = []
+    for t in _times(w.start, w.end, w.encoder_rate_hz):
+        k = max(0, min(n - 1, int((t - w.start) // w.period)))
+        swing, lo, td = w.swing_leg(k), w.liftoff(k), w.touchdown(k)
+        if t < w.start + w.ds:  # standing, then the first double support: both straight, feet together
+            thigh = {Leg.LEFT: 0.0, Leg.RIGHT: 0.0}
+            knee = 0.0
+        elif t < lo:  # double support after the previous step: the posture of its touchdown
+            thigh = {swing: -a, swing.other: a}
+            knee = 0.0
+        else:
+            u = min(1.0, (t - lo) / (td - lo))
+            thigh = {swing: -a + 2.0 * a * u, swing.other: a - 2.0 * a * u}
+            knee = w.knee_flexion * math.sin(math.pi * u)
+        if t >= w.touchdown(n - 1):  # the end: the last step's touchdown posture
+            last = w.swing_leg(n - 1)
+            thigh, knee = {last: a, last.other: -a}, 0.0
+        knees = {swing: knee, swing.other: 0.0}
+        out.append(JointSample(t, (knees[Leg.LEFT], knees[Leg.RIGHT]), (-thigh[Leg.LEFT], -thigh[Leg.RIGHT])))
+    return out
+
+
 def _in(t: float, start: float, end: float) -> bool:
     return start - EPS <= t < end - EPS
 
@@ -292,17 +353,27 @@ def expand(scenario: Scenario) -> tuple[Timed, ...]:
     for item in scenario.items:
         if isinstance(item, Single):
             msgs.append(Message(item.t, _sample(item.leg, item.t, item.load, item.contact, item.stamp)))
+        elif isinstance(item, JointsAt):
+            stamp = item.t if item.stamp is None else item.stamp
+            msgs.append(Message(item.t, JointSample(stamp, (item.left_knee, item.right_knee),
+                                                    (item.left_hip, item.right_hip))))
         elif isinstance(item, Stand | Walk):
             values = _stand(item) if isinstance(item, Stand) else _walk(item)
             msgs.extend(Message(t, FootSample(leg, t, load=v)) for t, leg, v in values)
+            if isinstance(item, Walk) and item.encoders:
+                msgs.extend(Message(j.stamp, j) for j in _joints(item, scenario.leg_length))
+            elif isinstance(item, Stand) and item.encoders:
+                msgs.extend(Message(t, JointSample(t, (0.0, 0.0), (0.0, 0.0)))
+                            for t in _times(item.start, item.start + item.duration, item.encoder_rate_hz))
         elif isinstance(item, Hold):
             msgs.extend(Message(t, _sample(item.leg, t, item.load, item.contact))
                         for t in _times(item.start, item.end, item.rate_hz))
         elif isinstance(item, SetValues):
             msgs = [Message(m.t, _sample(item.leg, m.t, item.load, item.contact, m.sample.stamp))
-                    if m.sample.leg is item.leg and _in(m.t, item.start, item.end) else m for m in msgs]
+                    if m.leg is item.leg and _in(m.t, item.start, item.end) else m for m in msgs]
         elif isinstance(item, Drop):
-            msgs = [m for m in msgs if not (m.sample.leg in item.legs and _in(m.t, item.start, item.end))]
+            msgs = [m for m in msgs if not ((m.leg in item.legs or (m.leg is None and item.encoders))
+                                            and _in(m.t, item.start, item.end))]
         else:
             restarts.append(Restart(item.t))
     keyed: list[tuple[float, int, int, Timed]] = [(r.t, 0, i, r) for i, r in enumerate(restarts)]
@@ -447,12 +518,20 @@ class Scenario:
     name: str
     description: str
     source: str  # the file it came from (or "<mapping>")
-    overrides: Mapping[str, Any]  # the `config:` mapping as given (for a node's parameters)
+    overrides: Mapping[str, Any]  # the node's parameters: `config:` as given, `policy`, `predictive.*`
     config: BrakeConfig  # defaults + overrides
     tick_period: float  # s
     items: tuple[Item, ...]
     expectations: tuple[Expectation, ...]
     duration: float | None  # s; None: up to the last message or expectation
+    policy: Policy = Policy.contact()  # the config's contact logic, or the predictive policy over it
+    plan: StepPlan | None = None  # the planner's step (given to the policy at t = 0)
+
+    @property
+    def leg_length(self) -> float:
+        """Thigh + shin of the policy's encoder geometry, m (the predictive defaults for ``contact``)."""
+        own = PolicyConfig.of(self.policy).predictive
+        return own.thigh_length + own.shin_length
 
     @property
     def end(self) -> float:
@@ -498,15 +577,16 @@ class ScenarioResult:
 
 
 def run_scenario(scenario: Scenario, config: BrakeConfig | None = None) -> ScenarioResult:
-    """Run ``scenario`` through the pure brake logic and check its expectations.
+    """Run ``scenario`` through its pure brake policy and check its expectations.
 
-    The logic starts (``initial_state``) at t = 0 with a timer tick; every message is one step at
-    its time ``t`` (clock time = t, stamp as given); a staleness-timer tick runs every
-    ``tick_period`` (after the messages of the same time); a restart starts the logic afresh,
-    followed by a tick. ``config`` defaults to the scenario's own (defaults + ``config:``).
+    The policy starts (``initial``) at t = 0 with a timer tick (and the scenario's ``plan``); every
+    message is one step at its time ``t`` (clock time = t, stamp as given); a staleness-timer tick runs
+    every ``tick_period`` (after the messages of the same time); a restart starts the policy afresh,
+    followed by a tick (with the plan again, as a restarted node reads it again). ``config`` defaults to
+    the scenario's own (defaults + ``config:``).
     """
-    cfg = scenario.config if config is None else config
-    check_config(cfg)
+    policy = scenario.policy if config is None else scenario.policy.with_contact(config)
+    policy.check()
     timed = expand(scenario)
     end = scenario.end
     ticks = [round(k * scenario.tick_period, 9) for k in range(int(end / scenario.tick_period + EPS) + 1)]
@@ -514,26 +594,27 @@ def run_scenario(scenario: Scenario, config: BrakeConfig | None = None) -> Scena
                                                             if x.t <= end + EPS]
     schedule += [(t, 2, i, None) for i, t in enumerate(ticks)]
     schedule.sort(key=lambda k: k[:3])
-    state = initial_state(0.0)
+    state = policy.initial(0.0)
     observations: list[Observation] = []
     last = SAFE_COMMANDS
     steps = 0
 
     def record(t: float, inputs: Inputs) -> None:
         nonlocal state, last, steps
-        state, commands, events = step(state, inputs, cfg)
+        state, commands, events = policy.step(state, inputs)
         steps += 1
         if events or commands != last:
             observations.append(Observation(t, commands, events))
             last = commands
 
-    record(0.0, Inputs(0.0))
+    record(0.0, Inputs(0.0, plan=scenario.plan))
     for t, _, _, x in schedule:
         if isinstance(x, Restart):
-            state = initial_state(t)
-            record(t, Inputs(t))
+            state = policy.initial(t)
+            record(t, Inputs(t, plan=scenario.plan))
         elif isinstance(x, Message):
-            record(t, Inputs(t, (x.sample,)))
+            smp = x.sample
+            record(t, Inputs(t, (smp,)) if isinstance(smp, FootSample) else Inputs(t, joints=(smp,)))
         else:
             record(t, Inputs(t))
     obs = tuple(observations)
@@ -542,8 +623,9 @@ def run_scenario(scenario: Scenario, config: BrakeConfig | None = None) -> Scena
 
 # --- loading ---------------------------------------------------------------------------------------------
 
-_TOP = ("name", "description", "config", "tick_period", "duration", "samples", "expect")
-_OPS = ("stand", "walk", "hold", "set", "drop", "restart")
+_TOP = ("name", "description", "config", "policy", "predictive", "plan", "tick_period", "duration", "samples",
+        "expect")
+_OPS = ("stand", "walk", "hold", "set", "drop", "restart", "joints")
 _EXPECT_KEYS = ("t", "within", "until", "left", "right", "phase", "event", "fault", "leg", "count")
 _NAME = re.compile(r"[a-z][a-z0-9_]*")
 
@@ -628,16 +710,21 @@ def _item(raw: Any, where: str) -> Item:
         return walk
     if op == "restart":
         return _table(RestartAt, body, where, ("t",))
+    if op == "joints":
+        angles = {key: _number(body.pop(key), f"{where}.{key}", -math.inf, math.inf, finite=False)
+                  for key in ("left_knee", "right_knee", "left_hip", "right_hip") if key in body}
+        return dataclasses.replace(_table(JointsAt, body, where, ("t",)), **angles)
     _interval(body, where)
     if op == "drop":
         legs = body.pop("leg", None)
-        allowed = {"left": (Leg.LEFT,), "right": (Leg.RIGHT,), "both": (Leg.LEFT, Leg.RIGHT)}
+        allowed = {"left": (Leg.LEFT,), "right": (Leg.RIGHT,), "both": (Leg.LEFT, Leg.RIGHT), "encoders": (),
+                   "all": (Leg.LEFT, Leg.RIGHT)}
         if legs not in allowed:
-            raise _fail(f"{where}.leg", f"must be one of left, right, both, got {legs!r}.")
+            raise _fail(f"{where}.leg", f"must be one of {', '.join(allowed)}, got {legs!r}.")
         rest = sorted(set(body) - {"start", "end"})
         if rest:
             raise _fail(f"{where}.{rest[0]}", "is not a known field (allowed here: end, leg, start).")
-        return Drop(allowed[legs], float(body["start"]), float(body["end"]))
+        return Drop(allowed[legs], float(body["start"]), float(body["end"]), legs in ("encoders", "all"))
     load, contact = _load_or_contact(body, where)
     cls = Hold if op == "hold" else SetValues
     return dataclasses.replace(_table(cls, body, where, ("leg",)), load=load, contact=contact)
@@ -715,14 +802,36 @@ def scenario_from_mapping(data: Any, source: str = "<mapping>") -> Scenario:
         check_config(config)
     except ParameterError as exc:
         raise ScenarioError(f"{source}: {exc}") from None
+    try:
+        chosen = from_mapping(PolicyConfig, {"policy": top.get("policy", "contact"),
+                                             "predictive": _mapping(top.get("predictive", {}) or {},
+                                                                    f"{source}: predictive")})
+        policy = chosen.build(config)
+        policy.check()
+    except ParameterError as exc:
+        raise ScenarioError(f"{source}: {exc}") from None
+    if "predictive" in top and chosen.policy is PolicyKind.CONTACT:
+        raise _fail(f"{source}: predictive", "goes only with policy: predictive.")
+    plan = None
+    if "plan" in top:
+        data = _mapping(top["plan"], f"{source}: plan")
+        if sorted(data) != ["step_duration", "step_length"]:
+            raise _fail(f"{source}: plan", "needs exactly step_length (m) and step_duration (s), got "
+                        f"{sorted(data)}.")
+        plan = StepPlan(_number(data["step_length"], f"{source}: plan.step_length", 0.05, 1.5),
+                        _number(data["step_duration"], f"{source}: plan.step_duration", 0.05, 5.0))
+    node = dict(overrides)
+    if chosen.policy is PolicyKind.PREDICTIVE:
+        node["policy"] = chosen.policy.value
+        node.update({f"predictive.{k}": v for k, v in (top.get("predictive") or {}).items()})
     tick = _number(top.get("tick_period", 0.01), f"{source}: tick_period", 1e-4, 1.0)
     duration = None if "duration" not in top else _number(top["duration"], f"{source}: duration", 0.0, 1e5)
     items = tuple(_item(raw, f"{source}: samples[{i}]") for i, raw in enumerate(_list(top["samples"],
                                                                                       f"{source}: samples")))
     expectations = tuple(_expectation(raw, i, f"{source}: expect[{i}]")
                          for i, raw in enumerate(_list(top["expect"], f"{source}: expect")))
-    return Scenario(name, description.strip(), source, MappingProxyType(dict(overrides)), config, tick, items,
-                    expectations, duration)
+    return Scenario(name, description.strip(), source, MappingProxyType(node), config, tick, items,
+                    expectations, duration, policy, plan)
 
 
 def load_scenario(path: str | Path) -> Scenario:

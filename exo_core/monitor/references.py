@@ -79,6 +79,18 @@ def spec_from_reference(ref: ReferenceSamples, leg_length: float, stance: Leg = 
                     round(math.degrees(trunk), digits))
 
 
+def step_reference(step_length: float, step_duration: float, leg_length: float) -> ReferenceSamples:
+    """The smallest reference that :func:`spec_from_reference` reads back as (L, T, trunk 0) for legs of
+    ``leg_length`` (m): the start and end samples of a straight-legged stance on the left foot (what a
+    scripted planner publishes for a brake logic that needs only the step)."""
+    alpha = math.asin(min(1.0, step_length / (2.0 * leg_length)))
+    start = {f"{leg.value}_{j}": 0.0 for leg in Leg for j in JOINTS}
+    start.update(left_ankle=alpha, left_hip=-alpha, right_hip=alpha)
+    positions = {name: np.array([value, value]) for name, value in start.items()}
+    return ReferenceSamples(np.array([0.0, step_duration]), positions,
+                            {name: np.zeros(2) for name in start})
+
+
 def reference_difference(a: ReferenceSamples, b: ReferenceSamples) -> tuple[float, float]:
     """Largest differences (positions rad, velocities rad/s) between two references over the joints
     of ``a``, ``b`` interpolated at ``a``'s times (inf when a joint is missing or the durations differ)."""

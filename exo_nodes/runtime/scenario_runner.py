@@ -68,9 +68,11 @@ from lifecycle_msgs.srv import ChangeState
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, String
+from trajectory_msgs.msg import JointTrajectory
 
-from exo_core.brake.machine import EPS, SAFE_COMMANDS, Brake, Commands, Event, FootSample, Phase
+from exo_core.brake.machine import EPS, SAFE_COMMANDS, Brake, Commands, Event, FootSample, JointSample, Phase
 from exo_core.brake.scenario import (
     Expectation,
     ExpectationResult,
@@ -84,7 +86,10 @@ from exo_core.brake.scenario import (
 )
 from exo_core.common.errors import ExoError
 from exo_core.common.types import Leg
+from exo_core.monitor.references import step_reference
 from exo_nodes.interfaces import brake as bi
+from exo_nodes.interfaces import walk as wi
+from exo_nodes.interfaces.walk_msgs import reference_msg
 from exo_nodes.runtime.lifecycle import spin_in_background
 from exo_nodes.runtime.processes import Child, spawn, stop
 
@@ -191,6 +196,9 @@ class BrakeLink:
         pub, sub = self.node.create_publisher, self.node.create_subscription
         self.wrench = {leg: pub(WrenchStamped, bi.wrench_topic(leg), bi.CONTACT_QOS) for leg in Leg}
         self.contact = {leg: pub(Bool, bi.contact_topic(leg), bi.CONTACT_QOS) for leg in Leg}
+        self.encoders = pub(JointState, bi.ENCODER_TOPIC, bi.CONTACT_QOS)  # a predictive scenario's
+        self.reference = pub(JointTrajectory, wi.REFERENCE_TOPIC, wi.LATCHED_QOS)  # its plan (latched)
+        self.joints = False  # the scenario's policy reads the encoders (matched() waits for them too)
         # callbacks with the message info: times are the middleware's receive timestamps, so this
         # process's executor delay is not counted as the node's
         self.outputs = [sub(Bool, bi.brake_topic(leg), partial(self._on_brake, leg), bi.LATCHED_QOS)
@@ -258,9 +266,23 @@ class BrakeLink:
             return None
         return Commands(v["left"], v["right"], v["phase"])
 
-    def prepare(self, sample: FootSample) -> Callable[[int], None]:
-        """A function publishing ``sample`` (message built now): ``send(base_ns)``, a load's header stamp
-        being ``base_ns`` + the sample's stamp."""
+    def plan(self, scenario: Scenario) -> None:
+        """Publish the scenario's step plan on ``exo/reference`` (latched), for a policy that reads it."""
+        self.joints = scenario.policy.uses_joints
+        if scenario.plan is not None:
+            ref = step_reference(scenario.plan.step_length, scenario.plan.step_duration, scenario.leg_length)
+            self.reference.publish(reference_msg(ref, bi.time_msg(0)))
+
+    def prepare(self, sample: FootSample | JointSample) -> Callable[[int], None]:
+        """A function publishing ``sample`` (message built now): ``send(base_ns)``, a load's or an encoder
+        reading's header stamp being ``base_ns`` + the sample's stamp."""
+        if isinstance(sample, JointSample):
+            joints, at = bi.encoder_msg(sample, "encoders", 0), round(sample.stamp * 1e9)
+
+            def send_joints(base_ns: int) -> None:
+                joints.header.stamp = bi.time_msg(base_ns + at)
+                self.encoders.publish(joints)
+            return send_joints
         if sample.load is None:
             msg, pub = Bool(data=bool(sample.contact)), self.contact[sample.leg]
             return lambda base_ns: pub.publish(msg)
@@ -277,7 +299,7 @@ class BrakeLink:
         says (in its /diagnostics summary, sent when an input matches) that it has our publishers: a
         writer can see its reader some time before the reader sees the writer, and a best-effort reader
         drops what comes before."""
-        pubs = [*self.wrench.values(), *self.contact.values()]
+        pubs = [*self.wrench.values(), *self.contact.values(), *([self.encoders] if self.joints else [])]
         return (all(p.get_subscription_count() > 0 for p in pubs)
                 and all(s.get_publisher_count() > 0 for s in self.outputs)
                 and all(bi.matched_inputs(self.summary).get(p.topic_name, 0) > 0 for p in pubs))
@@ -567,6 +589,7 @@ class ScenarioRun:
         # messages built beforehand and no garbage collection while the clock runs: less to do on time
         plan = [(x.t, link.prepare(x.sample) if isinstance(x, Message) else None) for x in expand(s)
                 if x.t <= end + EPS]
+        link.plan(s)
         proc = self.start(autostart=True)
         gc.disable()
         try:

@@ -32,7 +32,9 @@ LIBRARY = Path(__file__).resolve().parents[3] / "scenarios"
 FILES = sorted(LIBRARY.glob("*.yaml"))
 REQUIRED = {"walk_80", "walk_100", "walk_125", "heel_strike_chatter", "mid_swing_scuff",
             "long_double_stance", "standing_still", "dropout_one_foot", "dropout_both_feet", "both_feet_off",
-            "early_contact_stumble", "nan_message", "out_of_order_message", "restart_single_support"}
+            "early_contact_stumble", "nan_message", "out_of_order_message", "restart_single_support",
+            "predictive_walk", "predictive_mid_swing_scuff", "predictive_heel_strike_chatter",
+            "predictive_encoder_fault", "predictive_encoder_dropout"}
 L, R = Leg.LEFT, Leg.RIGHT
 
 
@@ -221,8 +223,8 @@ expect:
     (GOOD.replace("{t: 0.0, leg: left, load: 1}", "{walk: {start: 0, cadence: 100, steps: 2, pace: 3}}"),
      r"samples\[0\]\.walk\.pace is not a known field"),
     (GOOD.replace("{t: 0.0, leg: left, load: 1}", "{jump: {t: 1}}"), r"samples\[0\] must be a message"),
-    (GOOD.replace("{t: 0.0, leg: left, load: 1}", "{drop: {leg: all, start: 0, end: 1}}"),
-     r"samples\[0\]\.drop\.leg must be one of left, right, both"),
+    (GOOD.replace("{t: 0.0, leg: left, load: 1}", "{drop: {leg: feet, start: 0, end: 1}}"),
+     r"samples\[0\]\.drop\.leg must be one of left, right, both, encoders, all"),
     (GOOD.replace("{t: 0.0, leg: left, load: 1}", "{set: {leg: left, start: 1, end: 0.5, load: 0}}"),
      r"samples\[0\]\.set\.end must be after start"),
     (GOOD.replace("{t: 0.0, leg: left, load: 1}", "{hold: {leg: left, start: 0, end: 1}}"),
@@ -264,3 +266,44 @@ def test_good_file_and_unreadable_file(tmp_path: Path) -> None:
     assert isinstance(sc, Scenario) and sc.config == BrakeConfig() and sc.tick_period == 0.01
     with pytest.raises(ScenarioError, match=r"scenario file .*missing\.yaml cannot be read"):
         load_scenario(tmp_path / "missing.yaml")
+
+
+# --- the predictive policy's scenarios --------------------------------------------------------------------
+
+
+def test_predictive_scenario_gives_encoders_a_plan_and_node_parameters() -> None:
+    """``policy: predictive`` runs the predictive policy (node parameters ``policy``, ``predictive.*``), a
+    walk with ``encoders`` also gives encoder messages whose ankle-to-ankle span is the step length at each
+    touchdown, ``joints`` and ``drop: {leg: encoders}`` inject encoder faults."""
+    from exo_core.brake.machine import JointSample
+    from exo_core.brake.predictive import step_span
+    from exo_core.brake.scenario import Message, expand
+
+    sc = scenario_from_mapping(minimal(
+        policy="predictive", predictive={"lock_angle": 0.05}, plan={"step_length": 0.5, "step_duration": 0.6},
+        samples=[{"walk": {"start": 0.0, "cadence": 100, "steps": 2, "encoders": True,
+                           "double_support": 0.04}},
+                 {"drop": {"leg": "encoders", "start": 0.3, "end": 0.31}},
+                 {"joints": {"t": 0.3, "left_knee": math.nan}}]))
+    assert sc.policy.uses_joints and sc.plan is not None and sc.plan.step_length == 0.5
+    assert dict(sc.overrides) == {"policy": "predictive", "predictive.lock_angle": 0.05}
+    joints = [m for m in expand(sc) if isinstance(m, Message) and isinstance(m.sample, JointSample)]
+    assert len([j for j in joints if 0.3 - 1e-9 <= j.t < 0.31 - 1e-9]) == 1  # dropped, then the NaN one
+    assert any(math.isnan(j.sample.knee[0]) for j in joints)
+    at_touchdown = next(j.sample for j in joints if abs(j.t - 0.6) < 1e-9)
+    span = step_span(at_touchdown.knee, at_touchdown.hip, 0.45, 0.55, L)
+    assert span == pytest.approx(0.5, abs=1e-9)
+
+
+@pytest.mark.parametrize("extra, message", [
+    ({"policy": "clever"}, r"policy must be one of contact, predictive"),
+    ({"predictive": {"lock_lead": 0.1}}, r"predictive goes only with policy: predictive"),
+    ({"policy": "predictive", "predictive": {"lock_lead": 9}},
+     r"predictive\.lock_lead must be in \[0, 0\.5\] s"),
+    ({"plan": {"step_length": 0.5}}, r"plan needs exactly step_length \(m\) and step_duration \(s\)"),
+    ({"plan": {"step_length": 0.5, "step_duration": -1}}, r"plan\.step_duration must be a finite number"),
+])
+def test_bad_policy_or_plan_is_one_sentence(extra: dict[str, object], message: str) -> None:
+    with pytest.raises(ExoError, match=message) as info:
+        scenario_from_mapping(minimal(**extra), "bad.yaml")
+    assert "\n" not in str(info.value)

@@ -22,6 +22,8 @@ ROW = re.compile(r"^\| `([^`]+)` \| `([^`]+)` \|")
 PARAM_ROW = re.compile(r"^\| `([^`]+)` \| (\w+) \| `([^`]*)` \|")
 ROS_OWN_TOPICS = {"/rosout", "/parameter_events"}
 READY = {"planner": "plan at L = 0.5 m", "plant": "plan at L = 0.5 m"}
+#: Start-up parameters: the plant with every documented publisher (the encoders only with encoders:=true).
+ARGS = {"plant": ("-p", "paused:=true", "-p", "encoders:=true")}
 
 
 def sections(text: str) -> dict[str, list[str]]:
@@ -71,7 +73,7 @@ def matches(kind: str, doc: str, value) -> bool:  # noqa: ANN001 - a ParameterVa
 
 @pytest.mark.parametrize("node", ["planner", "plant", "energy_monitor"])
 def test_live_node_matches_its_contract_document(ros, processes: Processes, node: str) -> None:
-    proc = processes.node(node, *(["-p", "paused:=true"] if node == "plant" else []))
+    proc = processes.node(node, *ARGS.get(node, ()))
     if node in READY:
         proc.wait_for_output(READY[node], timeout=30.0)
     probe = ros.node(f"{node}_contract_probe")
@@ -97,7 +99,7 @@ def test_live_node_matches_its_contract_document(ros, processes: Processes, node
     assert defaults
     client = AsyncParameterClient(probe, node)
     assert client.wait_for_services(timeout_sec=10.0)
-    overridden = {"paused"} if node == "plant" else set()
+    overridden = {"paused", "encoders"} if node == "plant" else set()
     # one by one: a parameter declared without a value answers with none
     for name in sorted(set(defaults) - overridden):
         future = client.get_parameters([name])
