@@ -63,7 +63,6 @@ from exo_core.docs import leaves
 from exo_core.gait.planning import GaitPlanner, GaitRequest
 from exo_core.model.biped import Biped, Case
 from exo_core.sim.closed_loop import LoopConfig, simulate
-from exo_core.sim.lockstep import PlantRunConfig
 from exo_core.sim.plant import PlantConfig
 from exo_nodes.runtime import registry
 from exo_nodes.runtime.domains import free_domain
@@ -169,13 +168,17 @@ def options_of(args: argparse.Namespace) -> Options:
 
 
 def devices(opts: Options) -> tuple[SensorProfile, BrakeProfile]:
-    """The plant's sensors and brakes: the options', else the ``--params`` file's (else ideal)."""
-    run = config_of(PlantRunConfig, node_parameters(opts.params, "plant"))
-    plant = config_of(PlantConfig, node_parameters(opts.params, "plant"))
-    brakes = opts.brakes or plant.brakes
+    """The plant's sensors and brakes: the options', else the ``--params`` file's ``sensors.*`` and
+    ``brakes.*`` (else ideal). The plant's other parameters are the plant's to check."""
+    plant = node_parameters(opts.params, "plant")
+
+    def table(cls: type, prefix: str) -> Any:
+        return config_of(cls, {k[len(prefix):]: v for k, v in plant.items() if k.startswith(prefix)})
+
+    brakes = opts.brakes or table(BrakeProfile, "brakes.")
     if opts.brakes is None and opts.brake_delay is not None:
         brakes = replace(brakes, engage_delay=opts.brake_delay)
-    return opts.sensors or run.sensors, brakes
+    return opts.sensors or table(SensorProfile, "sensors."), brakes
 
 
 def brake_policy(opts: Options) -> Policy:
