@@ -19,8 +19,8 @@ with the brake logic, so a slow graph walks slower than real time), and its lock
 waited for the brake logic's acknowledgement, the wall time they waited, the slowest, and whether the
 lockstep was released (the brake logic taken as gone: never, in a good run).
 
-Run: ``.venv/bin/python bench/bench_graph.py [--steps N] [--repeat N]`` (the installed package is what
-the launcher's node processes run; reinstall after changing exo_nodes).
+Run: ``.venv/bin/python bench/bench_graph.py [--steps N] [--repeat N] [--launch '--policy predictive']``
+(the installed package is what the launcher's node processes run; reinstall after changing exo_nodes).
 """
 
 from __future__ import annotations
@@ -81,7 +81,8 @@ def cpu_seconds() -> dict[str, float]:
     return out
 
 
-def one(executor: str, steps: int, period: float, busy: float, domain: int, asked: float = 1.0) -> Run:
+def one(executor: str, steps: int, period: float, busy: float, domain: int, asked: float = 1.0,
+        extra: tuple[str, ...] = ()) -> Run:
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain))
     env.pop("EXO_EXECUTOR", None)
     if executor == "single":
@@ -89,7 +90,7 @@ def one(executor: str, steps: int, period: float, busy: float, domain: int, aske
     with tempfile.TemporaryDirectory(prefix="bench-graph-") as tmp:
         cmd = [sys.executable, "-m", "exo_cli.main", "launch", "--json", "--steps", str(steps),
                "--bag", str(Path(tmp) / "bag"), "--real-time-factor", f"{asked:g}",
-               *(["--no-exo"] if executor == "alone" else [])]
+               *(["--no-exo"] if executor == "alone" else extra)]
         proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
                                 text=True)
         history: list[tuple[float, dict[str, float]]] = []
@@ -153,6 +154,8 @@ def main() -> None:
     ap.add_argument("--period", type=float, default=0.25, help="sampling period, s (default 0.25)")
     ap.add_argument("--fast", type=float, nargs="*", default=[2.0, 4.0],
                     help="real-time factors asked of the exoskeleton graph besides 1 (default 2 4)")
+    ap.add_argument("--launch", default="", metavar="ARGS",
+                    help="more `exo launch` options for the exoskeleton walks (e.g. '--policy predictive')")
     ap.add_argument("--busy", type=float, default=0.2,
                     help="plant and monitor CPU rate that marks the walk, cores (default 0.2)")
     args = ap.parse_args()
@@ -161,7 +164,8 @@ def main() -> None:
     plan = [(ex, 1.0) for ex in CASES] + [("shipped", f) for f in args.fast]
     for k in range(args.repeat):
         for j, (ex, asked) in enumerate(plan):
-            r = one(ex, args.steps, args.period, args.busy, 150 + len(plan) * k + j, asked)
+            r = one(ex, args.steps, args.period, args.busy, 150 + len(plan) * k + j, asked,
+                    tuple(args.launch.split()))
             runs.append(r)
             per_node = "  ".join(f"{n} {c:.2f}" for n, c in r.cores.items())
             print(f"  {ex:8s} x{asked:<3g} window {r.window:4.1f} s  {per_node}  total "
