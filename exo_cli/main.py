@@ -15,8 +15,9 @@ import argparse
 import importlib
 import sys
 from collections.abc import Collection, Sequence
-from typing import NamedTuple, NoReturn
+from typing import NamedTuple
 
+from exo_core.common.cli import Parser
 from exo_core.common.errors import ExoError
 
 #: The package of the command modules.
@@ -62,13 +63,6 @@ COMMANDS = tuple(dict.fromkeys(f"{PACKAGE}.{v.module}" for v in VERBS))
 
 class CliError(Exception):
     """A one-line error for the user; exit code 2."""
-
-
-class Parser(argparse.ArgumentParser):
-    """argparse with one-line errors (exit 2) instead of usage dumps."""
-
-    def error(self, message: str) -> NoReturn:
-        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
 def build_parser(verbs: Collection[str] | None = None) -> Parser:

@@ -7,6 +7,9 @@ runs the :class:`~exo_core.bag.playback.Player` in a thread of its own and serve
 std_srvs/Trigger services and the ``rate`` parameter. ``clock`` > 0 publishes bag time on ``/clock`` (steady
 timer). At the end of playback the process exits (0) and the lateness of the timed publishes is logged (and
 written to ``stats_file``). Bad input is one line on stderr and exit status 2; without a ``bag`` it idles.
+Like ``ros2 bag play``, it takes the bag and the player's options on its command line
+(``ros2 run exo_nodes replay BAG --rate 2 --clock``, :mod:`exo_core.bag.play_args`; ``--help`` lists them),
+as the parameters they stand for, before any ``--ros-args``.
 """
 
 from __future__ import annotations
@@ -200,7 +203,33 @@ class Replay(Node):
                            "elapsed_s": (p.last_publish_ns - p.first_publish_ns) / 1e9}, f)
 
 
+def command_line(argv: list[str]) -> list[str]:
+    """``argv`` with ``ros2 bag play``'s positional BAG and options (the words before ``--ros-args``) turned
+    into the parameters they stand for (before the ROS arguments given, which win). ExoError (one
+    sentence) for a bad value; argparse exits 2 for a malformed option, 0 after ``--help``."""
+    from rclpy.utilities import remove_ros_args
+
+    from exo_core.bag.play_args import add_play_arguments, replay_argv
+    from exo_core.common.cli import Parser
+
+    own = remove_ros_args(argv)[1:]
+    if not own:
+        return argv
+    parser = Parser(prog=argv[0], description="Play a bag like `ros2 bag play` (same "
+                                     "options); ROS arguments go after --ros-args.")
+    add_play_arguments(parser)
+    ros = argv[argv.index("--ros-args"):] if "--ros-args" in argv else []
+    return replay_argv(parser.parse_args(own), argv[0]) + ros[1:]
+
+
 def main(args: list[str] | None = None) -> int:
+    argv = list(sys.argv if args is None else args)
+    try:
+        argv = command_line(argv)
+    except ExoError as exc:
+        print(f"{argv[0]}: error: {exc}", file=sys.stderr)
+        return 2
+    args = argv
     nodes: list[Replay] = []
 
     def make() -> Replay:

@@ -419,3 +419,32 @@ def test_sigint_while_looping_stops_cleanly_with_the_statistics(ros, processes: 
     report = stop(proc, signal.SIGINT)
     assert report.clean, str(report)
     assert "messages published; lateness over" in report.stderr
+
+
+def test_ros2_run_takes_the_bag_and_ros2_bag_plays_options(ros, processes: Processes, walk_bag: Path,
+                                                           monkeypatch: pytest.MonkeyPatch) -> None:
+    """``ros2 run exo_nodes replay BAG --rate 4 --topics /exo/note`` (the installed launcher, as ros2 run
+    starts it) plays the bag as ``ros2 bag play`` would: the positional BAG and the options become the
+    node's parameters; ``--help`` lists them, a bad value is one line and exit 2."""
+    from _harness import find_executable, start_process
+
+    from exo_nodes.runtime import registry
+
+    monkeypatch.setenv("AMENT_PREFIX_PATH", sys.prefix)  # `ros2 run`'s lookup of the installed launcher
+    exe = str(find_executable(registry.PACKAGE, "replay"))
+    argv = [exe, str(walk_bag), "--rate", "4", "--topics", "/exo/note", "--start-paused",
+            "--ros-args", "-r", "__node:=ros2_run_replay"]
+    proc = processes.add(start_process(argv, "ros2_run_replay", processes.log_dir))
+    node = ros.node("ros2_run_listener")
+    notes = subscribe(node, String, "/exo/note", QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+    assert call(node, Trigger, "/ros2_run_replay/toggle_paused").message == "playing"
+    assert notes.wait(5, timeout=EXIT_TIMEOUT) == [on_wire(text(f"note {i}")) for i in range(5)]
+    assert exited(proc) == 0, proc.stderr()
+    assert "5 messages published" in proc.stderr()  # only /exo/note
+    helped = processes.add(start_process([exe, "--help"], "replay_help", processes.log_dir))
+    assert exited(helped) == 0 and "--rate" in helped.stdout() and "--topics" in helped.stdout()
+    bad = processes.add(start_process([exe, str(walk_bag), "--rate", "0"], "replay_bad",
+                                      processes.log_dir))
+    assert exited(bad) == 2
+    err = bad.stderr().strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err and "--rate" in err, err
