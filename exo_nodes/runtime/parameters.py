@@ -9,12 +9,13 @@ one-sentence reason and the node's values always form a valid config. Cross-fiel
 class checks in ``__post_init__`` plus an optional ``validator`` (a function returning one sentence per
 problem, e.g. ``exo_core.brake.machine.validate_config``).
 
-Types (see :mod:`exo_core.docs`): ``float`` -> double (an integer given on the command line or in a
-parameter file, ``-p gain:=2``, is taken as 2.0), ``int`` -> integer, ``bool`` -> bool, ``Enum`` -> string
-holding a member value, ``str`` -> string. An optional ``float | None`` field whose default is ``None``
-is a double left *unset*: ``None`` until given a value (``-p friction:=0.6``). rclpy cannot unset a
-statically typed parameter at run time, so once set it stays a number until the node restarts; NaN is
-refused everywhere (it would pass most comparisons silently).
+Types (see :mod:`exo_core.docs`): ``float`` -> double (an integer is taken as the double it is, the same
+way everywhere: on the command line, in a parameter file, ``-p gain:=2``, and at run time, ``ros2 param set
+/node gain 2``, through a pre-set callback), ``int`` -> integer (a double is refused everywhere),
+``bool`` -> bool, ``Enum`` -> string holding a member value, ``str`` -> string. An optional ``float |
+None`` field whose default is ``None`` is a double left *unset*: ``None`` until given a value (``-p
+friction:=0.6``). rclpy cannot unset a statically typed parameter at run time, so once set it stays a
+number until the node restarts; NaN is refused everywhere (it would pass most comparisons silently).
 
 Ranges: ``floating_point_range`` / ``integer_range`` are set when both bounds are finite (integer bounds
 are tightened to the integers inside an open interval). ROS ranges are closed, so a value on an open
@@ -166,8 +167,20 @@ def declare_config(node: Node, config: Any, prefix: str = "", *, validator: Vali
             raise ParameterError(f"{leaf.name}: {exc}") from None
     if not ours:
         config_from_node(node, config_cls, prefix, validator)
+    node.add_pre_set_parameters_callback(integers_as_doubles({leaf.name for leaf in leaf_list
+                                                              if leaf.kind == "double"}))
     if validate_changes:
         node.add_on_set_parameters_callback(on_set_parameters(node, config_cls, prefix, validator))
+
+
+def integers_as_doubles(names: set[str]) -> Callable[[list[Parameter]], list[Parameter]]:
+    """A pre-set-parameters callback: an integer given for one of the double parameters ``names`` becomes
+    that double (rclpy's static typing would refuse it at run time, where the command line accepts it)."""
+    def convert(params: list[Parameter]) -> list[Parameter]:
+        return [Parameter(p.name, Parameter.Type.DOUBLE, float(p.value))
+                if p.name in names and p.type_ == Parameter.Type.INTEGER else p for p in params]
+
+    return convert
 
 
 def undeclared_overrides(node: Node) -> list[str]:

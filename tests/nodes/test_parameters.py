@@ -95,9 +95,12 @@ def test_set_through_the_node_api(ros) -> None:
     assert not ok and "gain" in reason and "nan" in reason
     ok, reason = set_one(node, "retries", 9)
     assert not ok and "retries" in reason and "Max: 5" in reason
-    ok, reason = set_one(node, "retries", 2.0)  # static typing
+    ok, reason = set_one(node, "retries", 2.0)  # static typing: a double for an integer, refused everywhere
     assert not ok and reason.startswith("Wrong parameter type")
     assert config_from_node(node, ProbeConfig) == ProbeConfig(gain=2.5, mode=Mode.FREE, limit=40.0)
+    assert set_one(node, "gain", 3) == (True, "")  # an integer for a double: as on the command line
+    gain = node.get_parameter("gain")
+    assert gain.type_ == Parameter.Type.DOUBLE and gain.value == 3.0
 
 
 def test_cross_field_rule_and_prefix(ros) -> None:
@@ -188,6 +191,7 @@ def test_parameter_client_from_another_node(ros) -> None:
         return result.successful, result.reason
 
     assert set_remote("gain", 4.0) == (True, "")
+    assert set_remote("limit", 12) == (True, "")  # as `ros2 param set /param_server limit 12`
     assert set_remote("gain", 0.0) == (False, "gain must be in (0, 10] N*m/rad, got 0.0.")
     assert set_remote("limit", math.nan) == (False, "limit must be in [0, inf) N*m, got nan.")
     assert config_from_node(server, ProbeConfig).gain == 4.0
