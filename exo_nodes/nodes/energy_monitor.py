@@ -68,7 +68,7 @@ def energy_of(msg: Float64MultiArray) -> dict[str, float]:
 class EnergyMonitor(Node):
     def __init__(self) -> None:
         super().__init__("energy_monitor")
-        declare_config(self, MonitorConfig)
+        declare_config(self, MonitorConfig, read_only=True)  # read at start-up
         self.config = cfg = config_from_node(self, MonitorConfig)
         self.status_name = self.get_fully_qualified_name().lstrip("/")
         self.meter = EnergyMeter(cfg.meter)

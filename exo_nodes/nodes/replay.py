@@ -42,6 +42,8 @@ from exo_nodes.interfaces.qos import to_rclpy
 from exo_nodes.runtime.lifecycle import run_node
 from exo_nodes.runtime.parameters import config_from_node, declare_config
 
+RUNTIME = ("rate",)  # the one parameter that changes a playback under way; the others are read at start-up
+
 CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)  # rclcpp::ClockQoS, rclpy's /clock
 ARRAYS = {"topics": "play only these topics (recorded names; with topics_regex: either admits a topic)",
           "exclude_topics": "never play these topics", "remap": "publish recorded topics as others: old:=new"}
@@ -72,7 +74,7 @@ def message_class(type_name: str, topic: str, recorded_hash: str) -> tuple[Any, 
 class Replay(Node):
     def __init__(self) -> None:
         super().__init__("replay")
-        declare_config(self, pb.ReplayConfig, validator=pb.validate_replay_config)
+        declare_config(self, pb.ReplayConfig, validator=pb.validate_replay_config, runtime=RUNTIME)
         cfg = self.cfg = config_from_node(self, pb.ReplayConfig, validator=pb.validate_replay_config)
         arrays = {name: self.string_array(name, doc) for name, doc in ARRAYS.items()}
         self.player: pb.Player | None = None

@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Collection, Mapping, Sequence
 from enum import Enum
 from typing import Any, TypeVar
 
@@ -139,13 +139,15 @@ def _converted(leaf_list: list[Leaf], raw: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def declare_config(node: Node, config: Any, prefix: str = "", *, validator: Validator | None = None,
-                   validate_changes: bool = True, read_only: bool = False) -> None:
+                   validate_changes: bool = True, read_only: bool = False,
+                   runtime: Collection[str] | None = None) -> None:
     """Declare one parameter per leaf field of config class or instance ``config`` (its values: defaults).
 
     Start-up overrides are validated first (ParameterError with the core's sentence, nothing declared).
     With ``validate_changes`` the :func:`on_set_parameters` check of this table (with ``validator``) is
     registered on ``node``, so the node's values stay a valid config. ``read_only``: the descriptors say
-    so, and rclpy refuses every run-time change (values read at start-up).
+    so, and rclpy refuses every run-time change (values read at start-up); ``runtime``: the names that may
+    change at run time, every other one read-only.
     """
     prefix = _dotted(prefix)
     config_cls = config if isinstance(config, type) else type(config)
@@ -160,7 +162,7 @@ def declare_config(node: Node, config: Any, prefix: str = "", *, validator: Vali
         value = to_parameter_value(values[leaf.name])
         initial = _TYPES[leaf.kind] if value is None else value
         d = descriptor(leaf)
-        d.read_only = read_only
+        d.read_only = read_only or (runtime is not None and leaf.name not in runtime)
         try:
             node.declare_parameter(leaf.name, initial, d, ignore_override=ours)
         except (InvalidParameterValueException, InvalidParameterTypeException) as exc:

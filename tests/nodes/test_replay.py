@@ -214,6 +214,9 @@ def test_pause_resume_play_next_and_rate_services(ros, processes: Processes, tmp
     assert set_rate(node, "/player/set_parameters", 4.0).successful  # while playing
     got = call(node, GetParameters, "/player/get_parameters", GetParameters.Request(names=["rate"]))
     assert got.values[0].double_value == 4.0
+    loop = ParameterMsg(name="loop", value=ParameterValue(type=ParameterType.PARAMETER_BOOL, bool_value=True))
+    refused = call(node, SetParameters, "/player/set_parameters", SetParameters.Request(parameters=[loop]))
+    assert not refused.results[0].successful and "read-only" in refused.results[0].reason  # start-up only
     assert ticks.wait(500, timeout=EXIT_TIMEOUT) == [on_wire(text(f"t{i}")) for i in range(500)]
     assert exited(proc) == 0, proc.stderr()
     assert "500 messages published; lateness over 497 timed publishes" in proc.stderr()
