@@ -191,6 +191,15 @@ def _level(event: Event) -> bytes:
     return DiagnosticStatus.WARN if event.fault is Fault.RESTART else DiagnosticStatus.ERROR
 
 
+def log_level(event: Event) -> str | None:
+    """How an event goes to ``/rosout`` besides ``/diagnostics``: a fault at ``"error"`` (the restart's
+    fail-safe at ``"warning"``, as its status level), a recovery from the fail-safe at ``"warning"``, every
+    other event (touchdowns, locks, releases: hundreds a minute) not at all (None)."""
+    if event.kind is EventKind.FAULT:
+        return "warning" if event.fault is Fault.RESTART else "error"
+    return "warning" if event.kind is EventKind.RECOVERED else None
+
+
 def _value(x: Leg | Fault | None) -> str:
     return "none" if x is None else x.value
 

@@ -19,7 +19,8 @@ Outside ``active`` the commanded state is both knees locked (phase ``safe``), al
 every transition out of ``active``, on cleanup and on a halt. A halt (:meth:`on_halt`: a signal, at once,
 from the main thread; an exception in any callback, before anything else) locks both knees under the
 node's lock, so no step in flight can publish after it, and stops the logic until the process exits.
-Invalid lifecycle requests are refused with the reason (``exo_nodes.runtime.lifecycle``).
+Invalid lifecycle requests are refused with the reason (``exo_nodes.runtime.lifecycle``). Faults and
+recoveries also go to ``/rosout`` with their reason (:func:`exo_nodes.interfaces.brake.log_level`).
 Parameters are read on ``configure``; changes take effect at the next configure.
 """
 
@@ -275,6 +276,12 @@ class BrakeLogic(ExoLifecycleNode):
             else:
                 ns, events, state = item
                 self.diagnostics.publish(bi.events_array(self.status_name, bi.time_msg(ns), events, state))
+                for e in events:
+                    level = bi.log_level(e)  # one call site per severity: rclpy refuses to change it at one
+                    if level == "error":
+                        self.get_logger().error(f"{e.kind.value} at {e.time:.3f} s: {e.reason}")
+                    elif level == "warning":
+                        self.get_logger().warning(f"{e.kind.value} at {e.time:.3f} s: {e.reason}")
 
     def stop_logic(self, why: str = "") -> None:
         """Both knees locked, everything republished (brakes first), the logic stopped (``why``: logged)."""

@@ -189,7 +189,10 @@ class PlantNode(Node):
         statuses += [m.step_status(self.status, r) for r in tick.completed]
         if tick.ended:
             statuses.append(self.summary())
-            self.get_logger().info(statuses[-1].message)
+            if self.sim.plant.fallen:  # one call site per severity (rclpy)
+                self.get_logger().error(statuses[-1].message)
+            else:
+                self.get_logger().info(statuses[-1].message)
         if statuses:
             self.diagnostics.publish(m.diagnostics(sample.time, statuses))
 

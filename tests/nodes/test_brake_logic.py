@@ -176,6 +176,13 @@ def test_nan_load_is_a_fault_on_diagnostics(ros, processes: Processes) -> None:
         assert {k: values[k] for k in ("leg", "phase", "left", "right", "count.non_finite")} == {
             "leg": "left", "phase": "safe", "left": "locked", "right": "locked", "count.non_finite": "1"}
         client.wait_commands(LOCKED, LOCKED, Phase.DOUBLE_SUPPORT)  # recovers on the valid samples
+        # /rosout too, with the reason: the fault at ERROR, the recovery at WARN
+        proc.wait_for_output("fault at", timeout=10.0)
+        proc.wait_for_output("recovered at", timeout=10.0)
+    err = proc.stderr()
+    assert any("[ERROR]" in line and "fault at" in line and "left foot: load is nan." in line
+               for line in err.splitlines()), err
+    assert any("[WARN]" in line and "recovered at" in line for line in err.splitlines()), err
     assert stop(proc).clean
 
 
