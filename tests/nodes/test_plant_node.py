@@ -229,6 +229,9 @@ def test_no_release_is_a_fall_reported_with_its_reason(ros, processes: Processes
     n = len(obs.joints.messages)
     wait_for(lambda: len(obs.joints.messages) > n and seconds(obs.joints.messages[-1].header.stamp)
              == pytest.approx(float(summary["time"])), 5.0, "a joint state at the fall's time")
+    plant.wait_for_output("fell: ", timeout=5.0)
+    lines = plant.stderr().splitlines()
+    assert any("[ERROR]" in line and "fell: " + summary["fallen"] in line for line in lines)  # on /rosout
     assert stop(plant).clean
 
 
