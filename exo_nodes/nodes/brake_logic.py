@@ -21,7 +21,9 @@ from the main thread; an exception in any callback, before anything else) locks 
 node's lock, so no step in flight can publish after it, and stops the logic until the process exits.
 Invalid lifecycle requests are refused with the reason (``exo_nodes.runtime.lifecycle``). Faults and
 recoveries also go to ``/rosout`` with their reason (:func:`exo_nodes.interfaces.brake.log_level`).
-Parameters are read on ``configure``; changes take effect at the next configure.
+Parameters are read on ``configure``; changes take effect at the next configure. A value out of its range is
+refused when set; the cross-field rules are checked on the whole set when configure reads it (a parameter
+file applied a value at a time, as ``ros2 param load`` does, is taken whole in any order).
 """
 
 from __future__ import annotations
@@ -58,14 +60,16 @@ from exo_core.brake.policies import Policy, PolicyConfig
 from exo_core.brake.watchdog import HeartbeatConfig
 from exo_core.common.errors import ParameterError
 from exo_core.common.types import Leg
+from exo_core.docs import leaves
 from exo_core.monitor.references import spec_from_reference
 from exo_nodes.interfaces import brake as bi
 from exo_nodes.interfaces import walk as wi
 from exo_nodes.interfaces.walk_msgs import reference_of
 from exo_nodes.runtime.lifecycle import ExecutorKind, ExoLifecycleNode, run_node
-from exo_nodes.runtime.parameters import config_from_node, declare_config
+from exo_nodes.runtime.parameters import config_from_node, declare_config, on_set_parameters
 
 SUMMARY_PERIOD = 1.0  # s: the /diagnostics summary
+BRAKE_NAMES = {leaf.name for leaf in leaves(BrakeConfig)}
 REPORT_DELAY = 0.001  # s (steady clock): phase and events go out this long after the brake commands
 REPORT_LATE = 0.02  # s (steady clock): reports this overdue go out with the next message, after its commands
 # EventsExecutor: each message dispatched directly; the default SingleThreadedExecutor rebuilds a wait set
@@ -77,7 +81,12 @@ EXECUTOR: ExecutorKind = "events"
 class BrakeLogic(ExoLifecycleNode):
     def __init__(self) -> None:
         super().__init__("brake_logic")
-        declare_config(self, BrakeConfig, validator=validate_config)
+        # each value is range-checked when set; the cross-field rules (load_off < load_on, ...) on the whole
+        # set when it is used (configure), so a parameter file applied one value at a time (`ros2 param
+        # load`) is taken whole, whatever its order; an inconsistent set meanwhile is a WARN line
+        declare_config(self, BrakeConfig, validator=validate_config, validate_changes=False)
+        self.add_on_set_parameters_callback(on_set_parameters(self, BrakeConfig))
+        self.add_post_set_parameters_callback(self.on_parameters_set)
         declare_config(self, PolicyConfig)
         declare_config(self, HeartbeatConfig, read_only=True)
         heartbeat = config_from_node(self, HeartbeatConfig)
@@ -112,6 +121,13 @@ class BrakeLogic(ExoLifecycleNode):
         self.create_timer(heartbeat.heartbeat_period, self.on_heartbeat, clock=steady)
         self.publish_commands(core.SAFE_COMMANDS)
         self.get_logger().info("started: both knees locked (unconfigured)")
+
+    def on_parameters_set(self, params: list) -> None:
+        if any(p.name in BRAKE_NAMES for p in params):
+            try:
+                config_from_node(self, BrakeConfig, validator=validate_config)
+            except ParameterError as exc:
+                self.get_logger().warning(f"the parameters as they stand cannot be configured: {exc}")
 
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         try:

@@ -319,3 +319,46 @@ def test_every_reading_is_acknowledged_after_its_commands(
         node.destroy_node()
         rclpy.try_shutdown(context=context)
         context.destroy()
+
+
+def test_a_parameter_file_applied_one_value_at_a_time_is_taken_whole(ros, processes: Processes) -> None:
+    """``ros2 param load`` sends a dump's values in one SetParameters request, which rclpy applies one at a
+    time: load_off 120 before load_on 150 (the dump's order) must not be judged against the old load_on
+    100. Every value is range-checked when set; the cross-field rules when configure reads the set."""
+    from lifecycle_msgs.msg import Transition
+    from lifecycle_msgs.srv import ChangeState
+    from rcl_interfaces.msg import Parameter as ParameterMsg
+    from rcl_interfaces.msg import ParameterType, ParameterValue
+    from rcl_interfaces.srv import GetParameters, SetParameters
+
+    proc = processes.node("brake_logic", "-r", "__node:=loaded")
+    node = ros.node("param_loader")
+
+    def call(srv, name, request):
+        client = node.create_client(srv, f"/loaded/{name}")
+        assert client.wait_for_service(timeout_sec=20.0)
+        future = client.call_async(request)
+        wait_for(future.done, 20.0, f"a reply from {name}")
+        return future.result()
+
+    def value(x: float) -> ParameterValue:
+        return ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=x)
+
+    def set_values(**values: float) -> list[tuple[bool, str]]:
+        msgs = [ParameterMsg(name=k, value=value(v)) for k, v in values.items()]
+        request = SetParameters.Request(parameters=msgs)
+        return [(r.successful, r.reason) for r in call(SetParameters, "set_parameters", request).results]
+
+    assert set_values(load_off=120.0, load_on=150.0) == [(True, ""), (True, "")]
+    got = call(GetParameters, "get_parameters", GetParameters.Request(names=["load_off", "load_on"])).values
+    assert [v.double_value for v in got] == [120.0, 150.0]
+    configure = ChangeState.Request(transition=Transition(id=Transition.TRANSITION_CONFIGURE))
+    assert call(ChangeState, "change_state", configure).success
+    ok, reason = set_values(load_on=-5.0)[0]  # out of range: refused at once
+    assert not ok and "load_on" in reason
+    assert set_values(load_off=400.0) == [(True, "")]  # breaks load_off < load_on: said, used at configure
+    proc.wait_for_output("the parameters as they stand cannot be configured: load_off must be below load_on")
+    cleanup = ChangeState.Request(transition=Transition(id=Transition.TRANSITION_CLEANUP))
+    assert call(ChangeState, "change_state", cleanup).success
+    assert not call(ChangeState, "change_state", configure).success  # the whole set is checked here
+    assert stop(proc).clean
