@@ -8,7 +8,8 @@ to; ``exo_nodes.runtime.parameters`` declares node parameters from the same list
 Type mapping (ROS 2 parameter types): ``float`` -> ``double``, ``int`` -> ``integer``, ``bool`` -> ``bool``,
 ``str`` -> ``string``, an :class:`~enum.Enum` -> ``string`` holding one of the member values, a nested
 config dataclass -> its fields under ``<field>.``. ``float | None`` (default ``None``) is an *optional*
-``double``: left unset, it means ``None`` (e.g. "no friction cone"); NaN is never accepted as a value.
+``double``: as a parameter it is ``.inf`` when unset (:data:`UNSET`, so every parameter has a value and
+``ros2 param dump`` writes it), and means ``None`` (e.g. "no friction cone"); NaN is never accepted.
 Pure Python, no ROS imports.
 """
 
@@ -24,6 +25,9 @@ from pathlib import Path
 from typing import Any
 
 from exo_core.common.config import ParamSpec
+
+#: The parameter value of an optional double left unset (``None`` in the config table).
+UNSET = float("inf")
 
 _KINDS: dict[type, str] = {bool: "bool", int: "integer", float: "double", str: "string"}
 
@@ -48,7 +52,7 @@ class Leaf:
         if self.kind == "string":
             return "any string"
         spec = self.spec if with_unit else dataclasses.replace(self.spec, unit="")
-        return spec.range_text() + (" or unset" if self.optional else "")
+        return spec.range_text() + (" or .inf (unset)" if self.optional else "")
 
     def description(self) -> str:
         """One line: the doc, the unit and the allowed values."""
@@ -56,8 +60,8 @@ class Leaf:
         return f"{self.spec.doc}{unit}; allowed: {self.range_text(with_unit=False)}"
 
     def default_text(self) -> str:
-        """The default as written in a parameter file (``unset`` for None)."""
-        return format_value(self.default)
+        """The default as written in a parameter file (``.inf`` for an optional double left unset)."""
+        return ".inf" if self.default is None and self.kind == "double" else format_value(self.default)
 
 
 def format_value(value: Any) -> str:

@@ -136,7 +136,8 @@ class PlantNode(Node):
                                f"{dv:.2e} rad/s at most")
 
     def on_set(self, params: list[Parameter]) -> SetParametersResult:
-        fixed = [p.name for p in params if p.name in NAMES and p.name not in RUNTIME]
+        fixed = [p.name for p in params if p.name in NAMES and p.name not in RUNTIME
+                 and p.value != self.get_parameter(p.name).value]  # a file's unchanged values pass
         if fixed:
             return SetParametersResult(successful=False, reason=FIXED.format(fixed[0]))
         try:

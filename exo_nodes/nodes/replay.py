@@ -24,7 +24,7 @@ from typing import Any
 
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import InvalidParameterTypeException, ParameterUninitializedException
+from rclpy.exceptions import InvalidParameterTypeException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -129,15 +129,18 @@ class Replay(Node):
         self.thread.start()
 
     def string_array(self, name: str, doc: str) -> list[str]:
+        """A read-only string-array parameter, ``[]`` when not given (every parameter has a value, so
+        ``ros2 param dump`` writes it; a file's ``name: []`` reaches rclpy as unset and is ``[]`` too)."""
         kind = Parameter.Type.STRING_ARRAY
+        d = ParameterDescriptor(description=doc, type=kind.value)
         try:
-            self.declare_parameter(name, kind, ParameterDescriptor(description=doc, read_only=True,
-                                                                   type=kind.value))
-            return list(self.get_parameter(name).value)
-        except ParameterUninitializedException:
-            return []
+            self.declare_parameter(name, kind, d)
         except InvalidParameterTypeException:
             raise ParameterError(f"{name} must be a list of strings, e.g. {name}:=\"['/a']\".") from None
+        if self.get_parameter_or(name).type_ is Parameter.Type.NOT_SET:
+            self.set_parameters([Parameter(name, kind, [])])
+        self.set_descriptor(name, ParameterDescriptor(description=doc, type=kind.value, read_only=True))
+        return list(self.get_parameter(name).value)
 
     def publish(self, item: pb.Item) -> None:
         self.pubs[item.topic].publish(item.data)

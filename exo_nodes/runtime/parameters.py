@@ -50,7 +50,7 @@ from rclpy.parameter import Parameter
 
 from exo_core.common.config import validate
 from exo_core.common.errors import ParameterError
-from exo_core.docs import Leaf, leaves
+from exo_core.docs import UNSET, Leaf, leaves
 
 T = TypeVar("T")
 Validator = Callable[[Any], Sequence[str]]  # extra checks of a whole config: one sentence per problem
@@ -68,6 +68,8 @@ def descriptor(leaf: Leaf) -> ParameterDescriptor:
     d = ParameterDescriptor(description=leaf.description(), additional_constraints=leaf.range_text(),
                             type=_TYPES[leaf.kind].value)
     lo, hi = leaf.spec.lo, leaf.spec.hi
+    if leaf.optional:  # .inf (unset) lies outside the range: checked by the config table, not rclpy
+        return d
     if lo is not None and hi is not None and math.isfinite(lo) and math.isfinite(hi):
         if leaf.kind == "double":
             d.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
@@ -79,8 +81,9 @@ def descriptor(leaf: Leaf) -> ParameterDescriptor:
 
 
 def to_config_value(leaf: Leaf, value: Any) -> Any:
-    """A parameter value (None = unset) as the config field's value; ParameterError if it cannot be one."""
-    if value is None:
+    """A parameter value (None or, for an optional double, .inf = unset) as the config field's value;
+    ParameterError if it cannot be one."""
+    if value is None or (leaf.optional and leaf.kind == "double" and value == UNSET):
         if leaf.optional:
             return None
         raise ParameterError(f"{leaf.name} must be set ({leaf.range_text()}).")
@@ -98,8 +101,10 @@ def to_config_value(leaf: Leaf, value: Any) -> Any:
     return float(value) if leaf.kind == "double" else value
 
 
-def to_parameter_value(value: Any) -> Any:
-    """A config field's value as a parameter value (enums by value; None stays None = unset)."""
+def to_parameter_value(leaf: Leaf, value: Any) -> Any:
+    """A config field's value as a parameter value (enums by value; None: .inf for a double, else unset)."""
+    if value is None and leaf.kind == "double":
+        return UNSET
     return value.value if isinstance(value, Enum) else value
 
 
@@ -159,7 +164,7 @@ def declare_config(node: Node, config: Any, prefix: str = "", *, validator: Vali
         build_config(config_cls, values, prefix, validator)
     ours = overrides is not None  # the overrides are already in `values`
     for leaf in leaf_list:
-        value = to_parameter_value(values[leaf.name])
+        value = to_parameter_value(leaf, values[leaf.name])
         initial = _TYPES[leaf.kind] if value is None else value
         d = descriptor(leaf)
         d.read_only = read_only or (runtime is not None and leaf.name not in runtime)
@@ -169,18 +174,37 @@ def declare_config(node: Node, config: Any, prefix: str = "", *, validator: Vali
             raise ParameterError(f"{leaf.name}: {exc}") from None
     if not ours:
         config_from_node(node, config_cls, prefix, validator)
-    node.add_pre_set_parameters_callback(integers_as_doubles({leaf.name for leaf in leaf_list
-                                                              if leaf.kind == "double"}))
+    doubles = {leaf.name for leaf in leaf_list if leaf.kind == "double"}
+    known: set[str] | None = getattr(node, "_exo_doubles", None)
+    if known is None:  # one callback per node: rclpy concatenates what every pre-set callback returns
+        node._exo_doubles = known = set()  # type: ignore[attr-defined]
+        node.add_pre_set_parameters_callback(numbers_as_doubles(known))
+    known |= doubles
     if validate_changes:
         node.add_on_set_parameters_callback(on_set_parameters(node, config_cls, prefix, validator))
 
 
-def integers_as_doubles(names: set[str]) -> Callable[[list[Parameter]], list[Parameter]]:
-    """A pre-set-parameters callback: an integer given for one of the double parameters ``names`` becomes
-    that double (rclpy's static typing would refuse it at run time, where the command line accepts it)."""
+def numbers_as_doubles(names: set[str]) -> Callable[[list[Parameter]], list[Parameter]]:
+    """A pre-set-parameters callback: for the double parameters ``names``, an integer becomes that double
+    (rclpy's static typing would refuse it at run time, where the command line accepts it), and so does a
+    string that reads as a number: ``ros2 param load`` (rclpy's ``parameter_dict_from_yaml_file``) sends
+    ``1e-05``, ``inf`` and ``.inf`` of a dumped file as strings."""
+    def number(text: str) -> float | None:
+        word = text.strip().lower()
+        word = {".inf": "inf", "+.inf": "inf", "-.inf": "-inf", ".nan": "nan"}.get(word, word)
+        try:
+            return float(word)
+        except ValueError:
+            return None
+
     def convert(params: list[Parameter]) -> list[Parameter]:
-        return [Parameter(p.name, Parameter.Type.DOUBLE, float(p.value))
-                if p.name in names and p.type_ == Parameter.Type.INTEGER else p for p in params]
+        out = []
+        for p in params:
+            value = (float(p.value) if p.type_ == Parameter.Type.INTEGER
+                     else number(p.value) if p.type_ == Parameter.Type.STRING else None)
+            out.append(Parameter(p.name, Parameter.Type.DOUBLE, value)
+                       if p.name in names and value is not None else p)
+        return out
 
     return convert
 

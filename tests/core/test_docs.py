@@ -48,7 +48,7 @@ def test_leaves_types_defaults_and_nesting() -> None:
     assert got["brake.limit"].optional and got["brake.limit"].default is None
     assert not got["brake.rate"].optional
     assert got["brake.inner.gain"].range_text() == "(0, 10] N*m/rad"
-    assert got["brake.limit"].range_text() == "[0, inf) N*m or unset"
+    assert got["brake.limit"].range_text() == "[0, inf) N*m or .inf (unset)"
     assert got["brake.side"].range_text() == "one of: left, right"
     assert got["brake.rate"].description() == "command rate [Hz]; allowed: [1, 1000]"
     # an instance's values are the defaults described
@@ -67,7 +67,8 @@ def test_markdown_table() -> None:
     assert lines[2] == "| `rate` | double | `100` | Hz | [1, 1000] | command rate |"
     assert "| `side` | string | `left` | — | one of: left, right | which knee |" in lines
     assert "| `enabled` | bool | `true` | — | true or false | brake enabled |" in lines
-    assert "| `limit` | double | `unset` | N*m | [0, inf) or unset | torque limit (None: no limit) |" in lines
+    assert ("| `limit` | double | `.inf` | N*m | [0, inf) or .inf (unset) | torque limit (None: no limit) |"
+            in lines)
     # a '|' in a doc line is escaped, so every row keeps its 6 columns
     assert r"| `inner.gain` | double | `2` | N*m/rad | (0, 10] | loop gain \|K\| |" in lines
     assert all(line.replace(r"\|", "").count("|") == 7 for line in lines)

@@ -49,9 +49,23 @@ def test_descriptors(ros) -> None:
     assert (retries.integer_range[0].from_value, retries.integer_range[0].to_value) == (1, 5)
     assert mode.type == ParameterType.PARAMETER_STRING and mode.additional_constraints == "one of: hold, free"
     assert limit.type == ParameterType.PARAMETER_DOUBLE and not limit.floating_point_range  # hi is inf
-    assert limit.additional_constraints == "[0, inf) N*m or unset"
+    assert limit.additional_constraints == "[0, inf) N*m or .inf (unset)"
     assert not any(d.read_only or d.dynamic_typing for d in (gain, retries, mode, limit))
+    assert node.get_parameter("limit").value == math.inf  # unset is a value: ros2 param dump writes it
     assert config_from_node(node, ProbeConfig) == ProbeConfig()  # limit unset -> None
+
+
+def test_numbers_given_as_text_or_integers_are_doubles(ros) -> None:
+    """ros2 param load re-guesses types from text: 1e-05 and inf of a dumped file arrive as strings."""
+    node = ros.node("as_text")
+    declare_config(node, ProbeConfig)
+    assert set_one(node, "gain", "1e-05") == (True, "") and node.get_parameter("gain").value == 1e-05
+    assert set_one(node, "gain", 2) == (True, "") and node.get_parameter("gain").value == 2.0
+    assert set_one(node, "limit", "3.5") == (True, "") and config_from_node(node, ProbeConfig).limit == 3.5
+    assert set_one(node, "limit", "inf") == (True, "") and config_from_node(node, ProbeConfig).limit is None
+    ok, reason = set_one(node, "gain", "strong")
+    assert not ok and "Wrong parameter type" in reason
+    assert set_one(node, "mode", "1") == (False, "mode must be one of: hold, free, got '1'.")
 
 
 def test_integer_range_of_open_bounds(ros) -> None:
@@ -151,8 +165,9 @@ def test_on_set_parameters_helper_alone(ros) -> None:
     check_change = on_set_parameters(node, ProbeConfig)
     assert check_change([Parameter("gain", value=3.0)]).successful
     assert check_change([Parameter("other", value="anything")]).successful  # not ours
-    bad = check_change([Parameter("limit", value=math.inf)])
-    assert not bad.successful and bad.reason == "limit must be in [0, inf) N*m, got inf."
+    assert check_change([Parameter("limit", value=math.inf)]).successful  # .inf: unset
+    bad = check_change([Parameter("limit", value=-1.0)])
+    assert not bad.successful and bad.reason == "limit must be in [0, inf) N*m, got -1.0."
 
 
 def test_startup_overrides(ros) -> None:

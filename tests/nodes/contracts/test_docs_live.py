@@ -60,10 +60,9 @@ def documented_defaults(node: str) -> dict[str, tuple[str, str]]:
 
 
 def matches(kind: str, doc: str, value) -> bool:  # noqa: ANN001 - a ParameterValue
-    if doc == "unset":
-        return value.type == ParameterType.PARAMETER_NOT_SET
-    if kind == "double":
-        return value.type == ParameterType.PARAMETER_DOUBLE and math.isclose(value.double_value, float(doc))
+    if kind == "double":  # .inf: an optional double left unset (YAML's spelling)
+        want = math.inf if doc == ".inf" else float(doc)
+        return value.type == ParameterType.PARAMETER_DOUBLE and math.isclose(value.double_value, want)
     if kind == "integer":
         return value.type == ParameterType.PARAMETER_INTEGER and value.integer_value == int(doc)
     if kind == "bool":
