@@ -324,7 +324,7 @@ def run_node(node_factory: Callable[[], Node], args: list[str] | None = None,
     try:
         kind = executor_kind(executor)
     except ValueError as exc:
-        print(f"{sys.argv[0] if args is None else args[0]}: error: {exc}", file=sys.stderr)
+        print(f"{startup.node_name() if args is None else args[0]}: error: {exc}", file=sys.stderr)
         return 2
     t0, stop = time.monotonic(), _Stop()
     # Handlers first: a signal while the node is constructed leaves at once (startup.Interrupted), one
@@ -339,11 +339,11 @@ def run_node(node_factory: Callable[[], Node], args: list[str] | None = None,
             stop.starting = False
             startup.done()
         except ExoError as exc:
-            print(f"{sys.argv[0] if args is None else args[0]}: error: {exc}", file=sys.stderr)
+            print(f"{startup.node_name() if args is None else args[0]}: error: {exc}", file=sys.stderr)
             return 2
         except startup.Interrupted as exc:
-            print(f"{sys.argv[0] if args is None else args[0]}: {exc.signal} while starting (constructing "
-                  "the node): exiting", file=sys.stderr)
+            prog = startup.node_name() if args is None else args[0]
+            print(f"{prog}: {exc.signal} while starting (constructing the node): exiting", file=sys.stderr)
             return 0
         if kind != executor:
             node.get_logger().info(f"{EXECUTOR_ENV}={kind}: on the {kind} executor instead of {executor}")

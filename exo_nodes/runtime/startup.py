@@ -35,8 +35,9 @@ import sys
 import time
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 from types import FrameType
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from exo_nodes.runtime.processes import Child
@@ -141,9 +142,34 @@ def _early(signum: int, frame: FrameType | None) -> None:
 
 def install_early_handlers() -> None:
     """SIGINT and SIGTERM leave the process at once, with status 0 and one line on stderr (for the import of
-    a node module; ``run_node`` replaces them)."""
+    a node module; ``run_node`` replaces them); a dependency that is not installed ends it with one line
+    (:func:`missing_dependency`, status 1) instead of a traceback."""
     for s in (signal.SIGINT, signal.SIGTERM):
         signal.signal(s, _early)
+    sys.excepthook = _missing_dependency
+
+
+def node_name(argv: list[str] | None = None) -> str:
+    """The node a ``python -m exo_nodes.nodes.<name>`` process runs (``argv``: default ``sys.orig_argv``)."""
+    argv = sys.orig_argv if argv is None else argv
+    for a, b in zip(argv, argv[1:], strict=False):
+        if a == "-m" and b.startswith("exo_nodes.nodes."):
+            return b.rsplit(".", 1)[1]
+    return Path(sys.argv[0]).stem
+
+
+def missing_dependency(exc: ModuleNotFoundError) -> str:
+    """The one line for a node whose module could not be imported (``planner: error: ...``)."""
+    return (f"{node_name()}: error: the Python module {exc.name!r} is not installed; exo_nodes needs it "
+            "(install the project with its dependencies: `pip install .` in its source tree, or "
+            "`rosdep install --from-paths <src> -y` for package.xml's keys).")
+
+
+def _missing_dependency(kind: type[BaseException], exc: BaseException, tb: Any) -> None:
+    if isinstance(exc, ModuleNotFoundError) and exc.name:
+        print(missing_dependency(exc), file=sys.stderr)
+    else:
+        sys.__excepthook__(kind, exc, tb)
 
 
 def load_kernels(log: Callable[[str], None], *names: str) -> None:

@@ -158,7 +158,7 @@ def test_bad_parameter_is_one_line_and_exit_2(processes: Processes, override: st
     assert proc.popen.wait(DISCOVERY_TIMEOUT) == 2
     err = proc.stderr()
     lines = err.strip().splitlines()
-    assert len(lines) == 1 and lines[0].endswith(f": error: {sentence}"), err
+    assert lines == [f"brake_logic: error: {sentence}"], err  # the node, not the path of its module
 
 
 def test_nan_load_is_a_fault_on_diagnostics(ros, processes: Processes) -> None:

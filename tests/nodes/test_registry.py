@@ -154,3 +154,22 @@ def test_launcher_text_runs_from_its_prefix_as_ros2_run_does(ros, processes: Pro
     report = stop(probe.proc)
     assert report.clean, str(report)
     assert [m.data for m in probe.exits.wait(1)] == ["exit SIGINT active"]
+
+
+@pytest.mark.parametrize("exe", ["planner", "replay"])
+def test_a_missing_dependency_is_one_line_naming_it(exe: str, tmp_path: Path,
+                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+    """``ros2 run exo_nodes <exe>`` where a dependency is not installed (here rclpy, shadowed by a package
+    that fails as a missing one does): one line naming the node and the module, no traceback, status 1."""
+    shadow = tmp_path / "shadow" / "rclpy"
+    shadow.mkdir(parents=True)
+    fail = "raise ModuleNotFoundError(\"No module named 'rclpy'\", name='rclpy')\n"
+    (shadow / "__init__.py").write_text(fail)
+    monkeypatch.setenv("AMENT_PREFIX_PATH", str(PREFIX))
+    env = {**os.environ, "PYTHONPATH": str(shadow.parent)}
+    done = subprocess.run([str(find_executable(registry.PACKAGE, exe))], capture_output=True, text=True,
+                          env=env, timeout=120)
+    lines = done.stderr.strip().splitlines()
+    assert done.returncode == 1 and len(lines) == 1, done.stderr
+    assert lines[0].startswith(f"{exe}: error: the Python module 'rclpy' is not installed;"), lines[0]
+    assert "rosdep install" in lines[0]
