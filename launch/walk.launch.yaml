@@ -2,7 +2,7 @@
 # nodes and settings as `exo launch` (exo_cli/commands/launch.py) without its report: the planner, the
 # brake logic (autostarted), the simulated plant (the clock of the graph) and the energy monitor
 # (recording with bag:=DIR). Every node but the plant runs on the plant's /clock. Arguments:
-#   ros2 launch exo_nodes walk.launch.yaml steps:=10 policy:=predictive bag:=out/walk
+#   ros2 launch exo_nodes walk.launch.yaml steps:=10 policy:=predictive bag:=out/walk namespace:=/exo2
 # Installed to <prefix>/share/exo_nodes/launch/ by `pip install .`; tests/nodes/test_launch_file.py runs it.
 launch:
 - arg: {name: steps, default: "0", description: "steps to walk, then the plant stops integrating (0: walk until stopped)"}
@@ -11,10 +11,12 @@ launch:
 - arg: {name: debounce, default: "0.002", description: "the brake logic's contact debounce, s (two samples of the simulated 1 kHz insoles)"}
 - arg: {name: real_time_factor, default: "1.0", description: "simulated seconds per wall second (max: as fast as possible)"}
 - arg: {name: bag, default: "", description: "bag directory the energy monitor records every topic into ('': none)"}
+- arg: {name: namespace, default: "/exo", description: "namespace of the nodes and topics (/clock, /diagnostics stay absolute: one graph per ROS domain)"}
 - node:
     pkg: exo_nodes
     exec: energy_monitor
     name: energy_monitor
+    namespace: "$(var namespace)"
     param:
     - {name: use_sim_time, value: true}
     - {name: bag, value: "$(var bag)"}
@@ -22,6 +24,7 @@ launch:
     pkg: exo_nodes
     exec: planner
     name: planner
+    namespace: "$(var namespace)"
     param:
     - {name: use_sim_time, value: true}
     - {name: exo, value: "$(var exo)"}
@@ -29,6 +32,7 @@ launch:
     pkg: exo_nodes
     exec: brake_logic
     name: brake_logic
+    namespace: "$(var namespace)"
     if: "$(var exo)"
     param:
     - {name: use_sim_time, value: true}
@@ -39,6 +43,7 @@ launch:
     pkg: exo_nodes
     exec: plant
     name: plant
+    namespace: "$(var namespace)"
     param:
     - {name: exo, value: "$(var exo)"}
     - {name: steps, value: "$(var steps)"}

@@ -42,6 +42,7 @@ import argparse
 import json
 import math
 import os
+import re
 import signal
 import sys
 import tempfile
@@ -68,6 +69,8 @@ from exo_nodes.runtime import registry
 from exo_nodes.runtime.domains import free_domain
 from exo_nodes.runtime.processes import Child, spawn, stop
 
+NAMESPACE = "/exo"  # the graph's default namespace: /exo/joint_states, /exo/plant...
+NAME_TOKEN = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 DEBOUNCE = 0.002  # s: the brake logic's debounce for the simulated contacts (module docstring)
 DOMAINS = range(201, 233)  # outside the tests' 100-200; Fast DDS accepts up to 232
 STOP_TIMEOUT = 5.0  # s after SIGINT before SIGTERM, and after SIGTERM before SIGKILL
@@ -88,13 +91,17 @@ def add_parsers(sub: Any) -> None:
     p.add_argument("--steps", type=int, default=10, help="steps to walk (default 10)")
     p.add_argument("--no-exo", action="store_true", help="the biped alone (no brake logic)")
     p.add_argument("--bag", metavar="DIR", help="record every topic into this bag directory (must not exist)")
+    p.add_argument("--namespace", default=NAMESPACE, metavar="NS",
+                   help=f"ROS namespace of the graph's nodes and topics (default {NAMESPACE}; /clock and "
+                   "/diagnostics stay absolute: one simulated exoskeleton per ROS domain)")
     add_device_args(p, None, None, unset="the plant's parameters, ideal; docs/devices.md")
     add_policy_args(p)
     p.add_argument("--brake-delay", type=float, default=None, metavar="S",
                    help="the plant's brake engagement delay, s (default: the --brakes profile's, else the "
                    "plant's, 0)")
     p.add_argument("--params", metavar="FILE",
-                   help="ROS parameter file (ros__parameters YAML) for every node")
+                   help="ROS parameter file (ros__parameters YAML) for every node; a section by a bare node "
+                   "name (plant:) is for that node in --namespace")
     p.add_argument("--real-time-factor", default="1", metavar="X",
                    help="simulated seconds per wall second, or 'max' (default 1)")
     p.add_argument("--timeout", type=float, default=None, metavar="S",
@@ -130,6 +137,7 @@ class Options:
     sensors: SensorProfile | None = None
     policy: PolicyKind = PolicyKind.CONTACT
     seed: int = 0
+    namespace: str = NAMESPACE
 
 
 def options_of(args: argparse.Namespace) -> Options:
@@ -164,7 +172,17 @@ def options_of(args: argparse.Namespace) -> Options:
         brakes = replace(brakes, engage_delay=delay)
     sensors = load_sensors(args.sensors) if args.sensors is not None else None
     return Options(args.steps, not args.no_exo, bag, brakes, args.brake_delay, params, rtf, timeout,
-                   args.json, ready, sensors, PolicyKind(args.policy), args.seed)
+                   args.json, ready, sensors, PolicyKind(args.policy), args.seed,
+                   namespace_of(getattr(args, "namespace", NAMESPACE)))
+
+
+def namespace_of(text: str) -> str:
+    """A ROS namespace, absolute (``exo2`` -> ``/exo2``; ``/`` the root one); LaunchInputError if invalid."""
+    ns = "/" + text.strip().strip("/")
+    if ns != "/" and not all(NAME_TOKEN.fullmatch(t) for t in ns[1:].split("/")):
+        raise LaunchInputError(f"--namespace must be a ROS namespace (tokens of letters, digits and _, not "
+                               f"starting with a digit, separated by /), got {text!r}.")
+    return ns
 
 
 def devices(opts: Options) -> tuple[SensorProfile, BrakeProfile]:
@@ -205,7 +223,9 @@ def node_parameters(path: Path | None, node: str) -> dict[str, Any]:
     if not isinstance(doc, dict):
         raise LaunchInputError(f"--params {path} is not a mapping of node names to ros__parameters.")
     out: dict[str, Any] = {}
-    for key in ("/**", "**", node, f"/{node}"):
+    keys = [k for k in ("/**", "**") if k in doc]
+    keys += [k for k in doc if isinstance(k, str) and k not in keys and k.strip("/").split("/")[-1] == node]
+    for key in keys:  # wildcards first, then the node by its name in any namespace
         section = doc.get(key)
         if section is None:
             continue
@@ -213,6 +233,17 @@ def node_parameters(path: Path | None, node: str) -> dict[str, Any]:
         if not isinstance(values, dict):
             raise LaunchInputError(f"--params {path}: section {key!r} has no ros__parameters mapping.")
         out.update(values)
+    return out
+
+
+def namespaced(path: Path, namespace: str, out: Path) -> Path:
+    """The ``--params`` file for nodes in ``namespace``, written to ``out``: a section for a node of the
+    graph by its bare name (``plant:`` or ``/plant:``, which rcl matches in the root namespace only) is for
+    that node in the graph's namespace (``/exo/plant:``); wildcards and other names stay as written."""
+    doc = yaml.safe_load(path.read_text(encoding="utf-8"))
+    ns, nodes = ("" if namespace == "/" else namespace), set(registry.names())
+    out.write_text(yaml.safe_dump({(f"{ns}/{k.strip('/')}" if isinstance(k, str) and k.strip("/") in nodes
+                                    else k): v for k, v in doc.items()}, sort_keys=False), encoding="utf-8")
     return out
 
 
@@ -244,7 +275,7 @@ def node_commands(opts: Options) -> dict[str, list[str]]:
         file = ["--params-file", str(opts.params)] if opts.params is not None else []
         first = [a for d in defaults for a in ("-p", d)]
         last = [a for o in ["use_sim_time:=true", *own] for a in ("-p", o)]
-        return ["--ros-args", *first, *file, *last]
+        return ["--ros-args", "-r", f"__ns:={opts.namespace}", *first, *file, *last]
 
     exo = f"exo:={str(opts.exo).lower()}"
     plant = [exo, f"steps:={opts.steps}", "paused:=true", f"real_time_factor:={opts.real_time_factor}",
@@ -302,7 +333,7 @@ class Seen:
 class Watcher:
     """An rclpy context of this process: ``exo/energy`` and ``/diagnostics`` in, the plant's unpause out."""
 
-    def __init__(self) -> None:
+    def __init__(self, namespace: str = NAMESPACE) -> None:
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
         from rclpy.context import Context
@@ -319,7 +350,8 @@ class Watcher:
         self.lock = threading.Lock()
         self.context = Context()
         rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
-        self.node = Node("exo_launch", context=self.context)
+        self.node = Node("exo_launch", namespace=namespace, context=self.context)
+        self.ns = "" if namespace == "/" else namespace
         self.energy = self.node.create_subscription(Float64MultiArray, wi.ENERGY_TOPIC, self.on_energy,
                                                     wi.EVENT_QOS)
         self.node.create_subscription(DiagnosticArray, bi.DIAGNOSTICS_TOPIC, self.on_diagnostics,
@@ -362,7 +394,7 @@ class Watcher:
         """The monitor hears the plant (joint states, double supports) and we hear the monitor."""
         with self.lock:
             m = self.seen.monitor
-            heard = all(int(m.get(f"publishers./exo/{t}", "0")) >= 1
+            heard = all(int(m.get(f"publishers.{self.ns}/{t}", "0")) >= 1
                         for t in ("joint_states", "double_support"))
         return heard and self.energy.get_publisher_count() >= 1
 
@@ -370,16 +402,17 @@ class Watcher:
         """What has matched so far, for a give-up message."""
         with self.lock:
             m = dict(self.seen.monitor)
-        heard = ", ".join(f"/exo/{t} from {m.get(f'publishers./exo/{t}', '?')}"
+        heard = ", ".join(f"{self.ns}/{t} from {m.get(f'publishers.{self.ns}/{t}', '?')}"
                           for t in ("joint_states", "double_support"))
         return (f"the energy monitor hears {heard} publishers" if m else "no summary from the energy monitor"
                 ) + f"; this command hears {self.energy.get_publisher_count()} on {self.energy.topic_name}"
 
-    def unpause(self, node: str = "/plant", timeout: float = 10.0) -> str | None:
-        """``paused:=false`` on ``node``; None on success, else why not."""
+    def unpause(self, node: str = "plant", timeout: float = 10.0) -> str | None:
+        """``paused:=false`` on ``node`` (relative to the namespace); None on success, else why not."""
         from rcl_interfaces.srv import SetParameters
         from rclpy.parameter import Parameter
 
+        node = f"{self.ns}/{node}"
         client = self.node.create_client(SetParameters, f"{node}/set_parameters")
         if not client.wait_for_service(timeout_sec=timeout):
             return f"no parameter service {node}/set_parameters"
@@ -521,6 +554,8 @@ def cmd_launch(args: argparse.Namespace) -> int:
     os.environ["PYTHONUNBUFFERED"] = "1"
     env = node_env()
     log_dir = Path(tempfile.mkdtemp(prefix="exo-launch-"))
+    if opts.params is not None:
+        opts = replace(opts, params=namespaced(opts.params, opts.namespace, log_dir / "params.yaml"))
     case = "exo" if opts.exo else "alone"
     say = (lambda *a, **k: None) if opts.json else print
     say(f"exo launch: {case}, {opts.steps} steps at L = {request.step_length:g} m, T = "
@@ -555,7 +590,7 @@ def node_env() -> dict[str, str]:
 def run(opts: Options, procs: dict[str, Child], log_dir: Path) -> int:
     """Watch the started nodes through the walk, stop them, report (module docstring)."""
     try:
-        watcher = Watcher()
+        watcher = Watcher(opts.namespace)
     except BaseException:
         stop_all(list(procs.values()))
         raise

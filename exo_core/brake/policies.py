@@ -138,8 +138,8 @@ class PolicyConfig:
     """Which policy a brake node runs (parameters ``policy`` and ``predictive.*``)."""
 
     policy: PolicyKind = param(PolicyKind.CONTACT, "the brake policy: contact (foot loads only) or "
-                               "predictive (foot loads, knee and hip encoders on exo/encoders, "
-                               "the planner's step from exo/reference)")
+                               "predictive (foot loads, knee and hip encoders on encoders, "
+                               "the planner's step from reference)")
     predictive: PredictiveSettings = param(PredictiveSettings(), "the predictive policy's settings")
 
     @classmethod

@@ -48,14 +48,14 @@ class PlantRunConfig:
 
     sensors: SensorProfile = param(SensorProfile(), "the simulated insoles and encoders: rate, latency, "
                                    "noise (a profile: exo_core/data/devices/sensors; noise drawn from seed)")
-    encoders: bool = param(False, "publish the knee and hip encoders (exo/encoders), for a brake policy that "
-                           "reads them (predictive)")
+    encoders: bool = param(False, "publish the knee and hip encoders (topic encoders), for a brake policy "
+                           "that reads them (predictive)")
     real_time_factor: float = param(1.0, "simulated seconds per wall second (0 or less, or 'max' on the "
                                     "command line: as fast as possible)", "", None, 1000.0)
     steps: int = param(0, "stop integrating after this many completed steps (0: walk until stopped)", "",
                        0, 100000)
     lockstep: bool = param(True, "with the exoskeleton: after every tick wait until the brake logic "
-                           "acknowledges each reading it sent (exo/brake_ack: the reading's source and "
+                           "acknowledges each reading it sent (brake_ack: the reading's source and "
                            "stamp, with the commands after it), so the walk is the closed loop's whatever "
                            "the transport's latency; false: brake commands act when they arrive (a "
                            "brake logic that does not acknowledge)")

@@ -6,8 +6,9 @@ use
 the same names and profiles; ``msgs_doc/brake_logic.md`` documents them (a test checks the live node
 against that file).
 
-Topic names are relative (``exo/left/foot_wrench``): ``/exo/...`` in the root namespace, moved by
-``-r __ns:=/other`` as a whole. ``/diagnostics`` is absolute, as everywhere in ROS.
+Topic names are relative to the node's namespace, with no prefix of their own (``left/foot_wrench``:
+``/exo/left/foot_wrench`` in the graph's default namespace ``/exo``, ``/left/foot_wrench`` in the root
+one). ``/diagnostics`` is absolute, as everywhere in ROS.
 
 Time: the core compares times with a 1 ns tolerance (``exo_core.brake.machine.EPS``), but a ROS time as a
 float
@@ -42,9 +43,9 @@ from exo_core.brake.machine import (
 )
 from exo_core.common.types import Leg
 
-PHASE_TOPIC = "exo/brake_state"
-ACK_TOPIC = "exo/brake_ack"
-ENCODER_TOPIC = "exo/encoders"
+PHASE_TOPIC = "brake_state"
+ACK_TOPIC = "brake_ack"
+ENCODER_TOPIC = "encoders"
 #: Joint names of the encoder readings (:func:`encoder_msg`): knee and hip angles, rad.
 ENCODER_NAMES = ("left_knee", "right_knee", "left_hip", "right_hip")
 #: Joint names of the acknowledgement (:func:`ack_msg`), left then right.
@@ -81,28 +82,28 @@ DIAGNOSTICS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
 
 
 def wrench_topic(leg: Leg) -> str:
-    """``exo/<leg>/foot_wrench`` (geometry_msgs/WrenchStamped: load = force.z, stamp = header.stamp)."""
-    return f"exo/{leg.value}/foot_wrench"
+    """``<leg>/foot_wrench`` (geometry_msgs/WrenchStamped: load = force.z, stamp = header.stamp)."""
+    return f"{leg.value}/foot_wrench"
 
 
 def contact_topic(leg: Leg) -> str:
-    """``exo/<leg>/contact`` (std_msgs/Bool: foot in contact; stamp = receive time)."""
-    return f"exo/{leg.value}/contact"
+    """``<leg>/contact`` (std_msgs/Bool: foot in contact; stamp = receive time)."""
+    return f"{leg.value}/contact"
 
 
 def brake_topic(leg: Leg) -> str:
-    """``exo/<leg>/knee_brake`` (std_msgs/Bool: true = locked)."""
-    return f"exo/{leg.value}/knee_brake"
+    """``<leg>/knee_brake`` (std_msgs/Bool: true = locked)."""
+    return f"{leg.value}/knee_brake"
 
 
 def heartbeat_topic(leg: Leg) -> str:
-    """``exo/<leg>/knee_brake_heartbeat`` (std_msgs/Bool: true = locked; on change and every heartbeat)."""
-    return f"exo/{leg.value}/knee_brake_heartbeat"
+    """``<leg>/knee_brake_heartbeat`` (std_msgs/Bool: true = locked; on change and every heartbeat)."""
+    return f"{leg.value}/knee_brake_heartbeat"
 
 
 def applied_topic(leg: Leg) -> str:
-    """``exo/<leg>/knee_brake_applied`` (std_msgs/Bool: true = locked; what a brake driver applies)."""
-    return f"exo/{leg.value}/knee_brake_applied"
+    """``<leg>/knee_brake_applied`` (std_msgs/Bool: true = locked; what a brake driver applies)."""
+    return f"{leg.value}/knee_brake_applied"
 
 
 def stamp_ns(stamp: Time) -> int:
@@ -144,7 +145,7 @@ def brake_msg(brake: Brake) -> Bool:
 
 
 def encoder_msg(sample: JointSample, frame_id: str, stamp: int, msg: JointState | None = None) -> JointState:
-    """``exo/encoders``: the knee and hip angles (rad, :data:`ENCODER_NAMES`) at ``stamp`` (ns).
+    """``encoders``: the knee and hip angles (rad, :data:`ENCODER_NAMES`) at ``stamp`` (ns).
     ``msg``: a message to fill in and return."""
     if msg is None:
         msg = JointState(name=list(ENCODER_NAMES))
@@ -162,7 +163,7 @@ def joint_sample(msg: JointState, base: TimeBase) -> JointSample:
 
 
 def ack_msg(origin: str, stamp: int, commands: Commands, msg: JointState | None = None) -> JointState:
-    """``exo/brake_ack``: the input message ``origin`` (its header.frame_id) stamped ``stamp`` (ns) is
+    """``brake_ack``: the input message ``origin`` (its header.frame_id) stamped ``stamp`` (ns) is
     handled, and the commands in force after it: name :data:`ACK_NAMES`, position 1.0 locked / 0.0 free (a
     brake as a digital joint interface, as ros2_control exposes one); header = the input's frame_id and
     stamp. ``msg``: a message to fill in and return (no allocation)."""

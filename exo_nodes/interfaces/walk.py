@@ -1,27 +1,30 @@
 """The walking graph's ROS interface (planner, plant, energy monitor): topic names, types, QoS, joint names.
 
 One module for every node and test, as :mod:`exo_nodes.interfaces.brake` is for the brake logic (whose
-contact and brake topics the plant uses from there). ``msgs_doc/`` documents these; names are relative
-(``exo/...``), so ``-r __ns:=/other`` moves a whole graph.
+contact and brake topics the plant uses from there). ``msgs_doc/`` documents these. Names are relative to
+the node's namespace, with no prefix of their own: ``exo launch`` and ``launch/walk.launch.yaml`` put the
+graph in ``/exo`` (``/exo/joint_states``...), ``-r __ns:=/exo2`` moves a node to ``/exo2/joint_states``.
+``/clock`` and ``/diagnostics`` are absolute, as everywhere in ROS: one simulated exoskeleton per ROS
+domain (docs/usage.md).
 
 Messages (common_interfaces only):
 
 =================================  ==================================  =====================================
 topic                              type                                 meaning
 =================================  ==================================  =====================================
-``exo/reference``                  trajectory_msgs/JointTrajectory      planner: the step's joint references
+``reference``                      trajectory_msgs/JointTrajectory      planner: the step's joint references
                                                                         (positions rad, velocities rad/s of
                                                                         the six joints of both legs), latched
-``exo/double_support_plan``        trajectory_msgs/JointTrajectory      planner: the planned double support,
+``double_support_plan``            trajectory_msgs/JointTrajectory      planner: the planned double support,
                                                                         see :data:`DS_POINTS`, latched
-``exo/double_support``             trajectory_msgs/JointTrajectory      plant: the double support applied at
+``double_support``                 trajectory_msgs/JointTrajectory      plant: the double support applied at
                                                                         each step, same layout
-``exo/joint_states``               sensor_msgs/JointState               plant: joint angles, rates, torques
+``joint_states``                   sensor_msgs/JointState               plant: joint angles, rates, torques
                                                                         (brake torques, stance ankle torque)
 ``exo/<leg>/foot_wrench``          geometry_msgs/WrenchStamped          plant: ground force on each foot (N),
                                                                         what the brake logic reads
-``exo/markers``                    visualization_msgs/MarkerArray       plant: stick figure (frame ``world``)
-``exo/energy``                     std_msgs/Float64MultiArray           energy monitor: per step, see
+``markers``                        visualization_msgs/MarkerArray       plant: stick figure (frame ``world``)
+``energy``                         std_msgs/Float64MultiArray           energy monitor: per step, see
                                                                         :data:`ENERGY_LABELS`
 ``/clock``                         rosgraph_msgs/Clock                  plant: simulated time
 ``/diagnostics``                   diagnostic_msgs/DiagnosticArray      every node: events, falls, faults
@@ -34,12 +37,12 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from exo_core.common.types import JOINT_NAMES as JOINT_NAMES  # re-exported: part of this interface
 
-REFERENCE_TOPIC = "exo/reference"
-DS_PLAN_TOPIC = "exo/double_support_plan"
-DS_APPLIED_TOPIC = "exo/double_support"
-JOINT_STATES_TOPIC = "exo/joint_states"
-MARKERS_TOPIC = "exo/markers"
-ENERGY_TOPIC = "exo/energy"
+REFERENCE_TOPIC = "reference"
+DS_PLAN_TOPIC = "double_support_plan"
+DS_APPLIED_TOPIC = "double_support"
+JOINT_STATES_TOPIC = "joint_states"
+MARKERS_TOPIC = "markers"
+ENERGY_TOPIC = "energy"
 CLOCK_TOPIC = "/clock"
 
 # Joint names of JointState / JointTrajectory: exo_core.common.types.JOINT_NAMES, in that order (angles of
@@ -55,7 +58,7 @@ CLOCK_TOPIC = "/clock"
 #: Mirrors :class:`exo_core.sim.plant.AppliedDS`.
 DS_POINTS = ("before", "after_T_minus", "after_impact", "before_T_plus", "after_T_plus")
 
-#: Labels of the ``exo/energy`` Float64MultiArray (layout.dim[0].label lists them, comma-separated).
+#: Labels of the ``energy``     Float64MultiArray (layout.dim[0].label lists them, comma-separated).
 ENERGY_LABELS = ("step", "W_ss", "W_ds", "W", "t_start", "t_end")
 
 # Latched plans: a late subscriber (the plant, the monitor, a recorder) gets the plan in force.

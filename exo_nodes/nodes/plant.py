@@ -59,7 +59,8 @@ from exo_nodes.runtime.startup import load_kernels
 TABLES = (GaitRequest, PlantConfig, PlantRunConfig)
 NAMES = {leaf.name for table in TABLES for leaf in leaves(table)}
 RUNTIME = ("paused", "real_time_factor")  # the parameters that may change while the plant runs
-FIXED = "{} is read at start-up: restart the plant to change it (its gait follows exo/reference)."
+FIXED = ("{} is read at start-up: restart the plant to change it (its gait follows the planner's reference "
+         "topic).")
 BATCH = 0.02  # s of wall time: longest run of ticks in one callback
 # EventsExecutor: in lockstep each tick starts from the acknowledgement's callback, dispatched directly; the
 # SingleThreadedExecutor rebuilds its wait set at every message (bench/bench_graph.py, bench/README.md).

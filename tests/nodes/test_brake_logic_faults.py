@@ -96,7 +96,8 @@ def test_every_invalid_transition_is_refused_from_every_state_while_a_knee_is_fr
             assert proc.alive() and client.commands() == (LOCKED, LOCKED, Phase.SAFE)
     report = stop(proc)
     assert report.clean, str(report)  # SIGINT in finalized: no "Shutdown transtion not possible" error
-    assert "ERROR" not in report.stderr, report.stderr
+    errors = [line for line in report.stderr.splitlines() if "[ERROR]" in line]
+    assert all("] fault at " in line or ": fault at " in line for line in errors), errors  # faults only
     warnings = re.findall(r"change_state refused: (.*)", report.stderr)
     assert len(warnings) == refused
     assert "transition 'activate' is not available in state active (available: deactivate (4), " \

@@ -142,14 +142,15 @@ def test_realistic_devices_fall_as_in_the_closed_loop_exit_1_and_in_the_bag(ros_
                                                                            tmp_path: Path) -> None:
     """200 Hz insoles with latency, noise and dropouts, electromagnetic brakes, the predictive policy: the
     graph falls where ``exo simulate`` falls for the same seed (the paper's impulsive double support
-    admits no brake delay: docs/devices.md), exit 1, and the bag holds the fall."""
+    admits no brake delay: docs/devices.md), exit 1, and the bag holds the fall. In namespace ``/exo2``:
+    every topic of the graph but /clock, /diagnostics and /rosout is under it."""
     from exo_cli.commands.launch import brake_policy, devices, options_of
     from exo_cli.main import build_parser
 
     bag = tmp_path / "fall"
     args = ["--steps", "3", "--sensors", "insole-200", "--brakes", "em-brake", "--policy", "predictive",
             "--seed", "3"]
-    rc, doc, err, took = launch(*args, "--bag", str(bag))
+    rc, doc, err, took = launch(*args, "--bag", str(bag), "--namespace", "exo2")
     assert rc == 1 and doc["outcome"] == "fell" and doc["reason"], err
     assert "the walker fell" in err
     opts = options_of(build_parser().parse_args(["launch", *args]))
@@ -160,8 +161,10 @@ def test_realistic_devices_fall_as_in_the_closed_loop_exit_1_and_in_the_bag(ros_
                     sensors=sensors, policy=brake_policy(opts))
     assert want.fallen == doc["reason"] and doc["fell_at"] == pytest.approx(want.time, abs=1e-9)
     b = open_bag(bag)
+    moved = {t.replace("/exo/", "/exo2/") for t in GRAPH_TOPICS | BRAKE_TOPICS | {"/exo/encoders"}}
+    assert moved <= set(b.topics) and not [t for t in b.topics if t.startswith("/exo/")], sorted(b.topics)
     statuses = [s for m in b.messages(["/diagnostics"]) for s in b.decode(m).status
-                if s.name.startswith("plant")]
+                if s.name.startswith("exo2/plant")]
     values = [{kv.key: kv.value for kv in s.values} for s in statuses]
     falls = [s.message for s, v in zip(statuses, values, strict=True) if v.get("kind") == "fall"]
     fallen = {v["fallen"] for v in values if v.get("fallen")}  # the plant's summaries after the fall
@@ -203,6 +206,7 @@ def test_sigterm_to_the_launch_stops_every_node(ros_domain: int) -> None:
     (["--seed", "-1"], "--seed must be in [0, 2147483647]"),
     (["--real-time-factor", "fast"], "--real-time-factor must be in (0, 1000] or 'max'"),
     (["--params", "/nonexistent/params.yaml"], "cannot be read as YAML"),
+    (["--namespace", "exo 2"], "--namespace must be a ROS namespace"),
 ])
 def test_bad_input_is_exit_2_before_anything_starts(args: list[str], text: str) -> None:
     p = subprocess.run([sys.executable, "-m", "exo_cli.main", "launch", *args], cwd=ROOT, capture_output=True,

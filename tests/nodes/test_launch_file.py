@@ -45,8 +45,9 @@ def typed(text: str) -> Any:
     return value if type(value) in (bool, int, float, str) else text
 
 
-def nodes_of(path: Path, overrides: dict[str, str]) -> list[tuple[str, str, dict[str, Any]]]:
-    """(exec, name, parameters) of every node the file starts with these ``name:=value`` arguments."""
+def nodes_of(path: Path, overrides: dict[str, str]) -> list[tuple[str, str, str, dict[str, Any]]]:
+    """(exec, namespace, name, parameters) of every node the file starts with these ``name:=value``
+    arguments."""
     doc = yaml.safe_load(path.read_text(encoding="utf-8"))
     args: dict[str, str] = {}
     out = []
@@ -62,7 +63,7 @@ def nodes_of(path: Path, overrides: dict[str, str]) -> list[tuple[str, str, dict
             for p in body.get("param", []):
                 value = p["value"]
                 params[p["name"]] = typed(substitute(value, args)) if isinstance(value, str) else value
-            out.append((body["exec"], body["name"], params))
+            out.append((body["exec"], substitute(body.get("namespace", "/"), args), body["name"], params))
         else:
             raise AssertionError(f"an action this reading does not know: {kind}")
     return out
@@ -75,17 +76,19 @@ def documented(node: str) -> set[str]:
 
 def test_the_launch_file_starts_every_node_with_parameters_it_declares() -> None:
     started = nodes_of(LAUNCH, {})
-    assert [e for e, _, _ in started] == ["energy_monitor", "planner", "brake_logic", "plant"]
-    for exe, name, params in started:
+    assert [e for e, _, _, _ in started] == ["energy_monitor", "planner", "brake_logic", "plant"]
+    assert {ns for _, ns, _, _ in started} == {"/exo"}  # today's /exo/... names are the defaults
+    for exe, _, name, params in started:
         registry.lookup(exe)
         assert set(params) - ROS_OWN <= documented(name), (name, set(params) - ROS_OWN - documented(name))
-    by_name = {name: params for _, name, params in started}
+    by_name = {name: params for _, _, name, params in started}
     assert by_name["brake_logic"] == {"use_sim_time": True, "autostart": True, "policy": "contact",
                                       "debounce": 0.002}
     assert by_name["plant"]["encoders"] is False and by_name["plant"]["real_time_factor"] == 1.0
     alone = nodes_of(LAUNCH, {"exo": "false"})
-    assert [e for e, _, _ in alone] == ["energy_monitor", "planner", "plant"]
-    assert nodes_of(LAUNCH, {"policy": "predictive"})[3][2]["encoders"] is True
+    assert [e for e, _, _, _ in alone] == ["energy_monitor", "planner", "plant"]
+    assert nodes_of(LAUNCH, {"policy": "predictive"})[3][3]["encoders"] is True
+    assert {ns for _, ns, _, _ in nodes_of(LAUNCH, {"namespace": "/exo2"})} == {"/exo2"}
 
 
 def test_pip_install_puts_the_launch_file_under_share() -> None:
@@ -93,17 +96,18 @@ def test_pip_install_puts_the_launch_file_under_share() -> None:
     assert installed.read_text(encoding="utf-8") == LAUNCH.read_text(encoding="utf-8")
 
 
-@pytest.mark.parametrize("policy", ["contact", "predictive"])
+@pytest.mark.parametrize("policy, namespace", [("contact", "/exo"), ("predictive", "/exo2")])
 def test_the_launch_file_walks(ros_domain: int, processes: Processes, monkeypatch: pytest.MonkeyPatch,
-                               policy: str) -> None:
+                               policy: str, namespace: str) -> None:
     monkeypatch.setenv("AMENT_PREFIX_PATH", sys.prefix)  # ros2 run's lookup of pkg/exec
     procs = []
-    for exe, name, params in nodes_of(LAUNCH, {"steps": "2", "real_time_factor": "max", "policy": policy}):
+    args = {"steps": "2", "real_time_factor": "max", "policy": policy, "namespace": namespace}
+    for exe, ns, name, params in nodes_of(LAUNCH, args):
         processes.log_dir.mkdir(parents=True, exist_ok=True)
         file = processes.log_dir / f"{name}.params.yaml"  # launch_ros hands parameters over in a file
         file.write_text(yaml.safe_dump({"/**": {"ros__parameters": params}}), encoding="utf-8")
         argv = [str(find_executable(registry.PACKAGE, exe)), "--ros-args", "-r", f"__node:={name}",
-                "--params-file", str(file)]
+                "-r", f"__ns:={ns}", "--params-file", str(file)]
         procs.append(processes.add(start_process(argv, name, processes.log_dir)))
     plant = procs[-1]
     plant.wait_for_output("walked 2 steps", timeout=120.0)

@@ -240,7 +240,8 @@ def test_parameters_at_run_time_and_start_up(ros, processes: Processes) -> None:
     plant = processes.node("plant", "-p", "exo:=false", "-p", "paused:=true")
     plant.wait_for_output("alone plan at", timeout=30.0)
     wait_for_match(obs.subs[0])
-    fixed = "{} is read at start-up: restart the plant to change it (its gait follows exo/reference)."
+    fixed = ("{} is read at start-up: restart the plant to change it (its gait follows the planner's "
+             "reference topic).")
     assert obs.set(**{"brakes.engage_delay": 0.1}) == [(False, fixed.format("brakes.engage_delay"))]
     assert obs.set(step_duration=0.5) == [(False, fixed.format("step_duration"))]
     assert obs.set(real_time_factor=2.0) == [(True, "")]

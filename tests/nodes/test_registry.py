@@ -7,6 +7,7 @@ changing a launcher or pyproject.toml, reinstall (``make -C /work/main venv``) b
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 import tomllib
@@ -77,6 +78,8 @@ def test_pyproject_data_files_install_the_index_entries() -> None:
     files = data_files()
     assert files["share/ament_index/resource_index/packages"] == ["resource/exo_nodes"]
     assert files["share/exo_nodes"] == ["package.xml"]
+    assert files["share/exo_nodes/launch"] == ["launch/walk.launch.yaml"]
+    assert files["share/exo_nodes/rosdep"] == ["rosdep/exo_nodes.yaml"]
     assert sorted(files.get("lib/exo_nodes", [])) == sorted(f"exo_nodes/launchers/{n}" for n in ENTRIES)
     assert (ROOT / "resource" / "exo_nodes").read_bytes() == b""
 
@@ -87,6 +90,41 @@ def test_package_xml() -> None:
     assert root.findtext("name") == registry.PACKAGE
     assert root.findtext("export/build_type") == "ament_python"
     assert "rclpy" in [e.text for e in root.findall("exec_depend")]
+
+
+#: pyproject.toml dependency -> its rosdep key in package.xml (None: a set of packages listed one by one)
+ROSDEP_KEYS = {"numba": "python3-numba-pip", "numpy": "python3-numpy", "scipy": "python3-scipy",
+               "matplotlib": "python3-matplotlib", "pyyaml": "python3-yaml", "mcap": "python3-mcap-pip",
+               "mcap-ros2-support": "python3-mcap-ros2-support-pip",
+               "threadpoolctl": "python3-threadpoolctl-pip", "ros-jazzy-rclpy": "rclpy",
+               "ros-jazzy-common-interfaces": None}
+#: The keys of ros/rosdistro's rosdep/python.yaml that resolve on Ubuntu noble (rosdep/exo_nodes.yaml says
+#: where that was read); every other python3-* key must be defined in rosdep/exo_nodes.yaml.
+ROSDISTRO_KEYS = {"python3-matplotlib", "python3-numpy", "python3-scipy", "python3-yaml"}
+IMPORT = re.compile(r"^\s*(?:from|import) ([a-z_]+)(?:\.(?:msg|srv)\b| import|$)", re.M)
+
+
+def test_package_xml_names_every_dependency_as_a_rosdep_key() -> None:
+    """rosdep (and a --no-deps install) need every dependency in package.xml: each pyproject dependency
+    by its key, each ROS package the code imports, and a definition for every key rosdistro lacks."""
+    import yaml
+
+    depends = {e.text for e in ET.parse(ROOT / "package.xml").getroot().findall("exec_depend")}
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["dependencies"]
+    for requirement in project:
+        name = re.split(r"[\[<>=!~ ;]", requirement, maxsplit=1)[0].lower()
+        assert name in ROSDEP_KEYS, f"{name}: a new dependency needs its rosdep key in package.xml"
+        assert ROSDEP_KEYS[name] is None or ROSDEP_KEYS[name] in depends, (name, ROSDEP_KEYS[name])
+    ros = set()
+    for path in [*ROOT.glob("exo_nodes/**/*.py"), *ROOT.glob("exo_cli/**/*.py")]:
+        for module in IMPORT.findall(path.read_text(encoding="utf-8")):
+            if module.endswith(("_msgs", "_srvs", "_interfaces")) or module == "rclpy":
+                ros.add(module)
+    assert ros and ros <= depends, sorted(ros - depends)
+    own = yaml.safe_load((ROOT / "rosdep" / "exo_nodes.yaml").read_text(encoding="utf-8"))
+    for key in sorted(k for k in depends if k.startswith("python3-") and k not in ROSDISTRO_KEYS):
+        assert key in own, f"{key} is neither a rosdistro key nor defined in rosdep/exo_nodes.yaml"
+        assert own[key]["ubuntu"]["pip"]["packages"], key
 
 
 @pytest.mark.parametrize("entry", registry.NODES, ids=lambda e: e.name)

@@ -18,13 +18,14 @@ from exo_nodes.interfaces import walk as wi
 
 ROOT = Path(__file__).resolve().parents[2]
 BAGS = ROOT / "bags"
+NS = "/exo"  # the namespace the sample bags were recorded in (exo launch's default)
 EXCLUDE = "/exo/energy|/diagnostics|/rosout|/parameter_events|/.*/transition_event"
 
 
 def recorded_energies(bag_dir: Path) -> list[list[float]]:
     bag = open_bag(bag_dir)
     out = []
-    for msg in bag.messages(topics=["/" + wi.ENERGY_TOPIC]):
+    for msg in bag.messages(topics=[f"{NS}/{wi.ENERGY_TOPIC}"]):
         out.append(list(bag.decode(msg).data))
     return out
 
@@ -35,10 +36,10 @@ def test_sample_walk_replays_into_a_fresh_monitor_with_the_recorded_energies(nam
     bag_dir = BAGS / name
     want = recorded_energies(bag_dir)
     assert len(want) >= 2, f"{name} holds {len(want)} step energies"
-    node = ros.node("sample_bag_check")
+    node = ros.node("sample_bag_check", namespace=NS)
     inbox = Inbox()
     sub = node.create_subscription(Float64MultiArray, wi.ENERGY_TOPIC, inbox, wi.EVENT_QOS)
-    processes.node("energy_monitor")
+    processes.node("energy_monitor", "-r", f"__ns:={NS}")
     wait_for_match(sub)
     processes.node("replay", "-p", f"bag:={bag_dir}", "-p", "rate:=2.0", "-p", f"exclude_regex:={EXCLUDE}",
                    "-p", "delay:=2.0")
