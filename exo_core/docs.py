@@ -142,9 +142,9 @@ END_MARK = "<!-- END GENERATED {name} -->"
 
 
 def _brake_parameters() -> str:
-    from exo_core.brake.machine import BrakeConfig
+    from exo_core.brake.machine import NODE_DEFAULTS
 
-    return parameter_table_markdown(BrakeConfig)
+    return parameter_table_markdown(NODE_DEFAULTS)
 
 
 def _policy_parameters() -> str:

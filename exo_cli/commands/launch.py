@@ -56,7 +56,7 @@ from typing import Any
 import yaml
 
 from exo_cli.options import add_device_args, add_policy_args
-from exo_core.brake.machine import BrakeConfig
+from exo_core.brake.machine import NODE_DEFAULTS, BrakeConfig
 from exo_core.brake.policies import Policy, PolicyConfig, PolicyKind
 from exo_core.common.errors import ExoError
 from exo_core.devices.profiles import BrakeProfile, SensorProfile, load_brakes, load_sensors
@@ -71,7 +71,7 @@ from exo_nodes.runtime.processes import Child, spawn, stop
 
 NAMESPACE = "/exo"  # the graph's default namespace: /exo/joint_states, /exo/plant...
 NAME_TOKEN = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
-DEBOUNCE = 0.002  # s: the brake logic's debounce for the simulated contacts (module docstring)
+DEBOUNCE = NODE_DEFAULTS.debounce  # s: the brake logic's debounce for the simulated contacts (docstring)
 DOMAINS = range(201, 233)  # outside the tests' 100-200; Fast DDS accepts up to 232
 STOP_TIMEOUT = 5.0  # s after SIGINT before SIGTERM, and after SIGTERM before SIGKILL
 STALL_TIMEOUT = 60.0  # s: default --ready-timeout, a starting node without a log line or CPU time has failed

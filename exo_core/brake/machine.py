@@ -182,6 +182,13 @@ class BrakeConfig:
                             "N", 0.0, 20000.0, lo_open=True)
 
 
+#: The brake node's defaults (its parameters, ``msgs_doc/brake_logic.md``): the table's, with the debounce of
+#: two samples of the graph's default insoles (the plant's, noise-free at 1 kHz), so that nodes started
+#: with their defaults walk; with the table's 20 ms the trailing knee is freed too late and the walker
+#: falls (docs/devices.md). A device with slower insoles sets two of its sample periods.
+NODE_DEFAULTS = BrakeConfig(debounce=0.002)
+
+
 def validate_config(config: BrakeConfig) -> list[str]:
     """Every problem of ``config``, one sentence each (empty: valid): ranges, then cross-field checks."""
     problems = validate(config)

@@ -44,6 +44,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from exo_core.brake import machine as core
 from exo_core.brake.machine import (
+    NODE_DEFAULTS,
     Brake,
     BrakeConfig,
     BrakeState,
@@ -65,6 +66,7 @@ from exo_core.monitor.references import spec_from_reference
 from exo_nodes.interfaces import brake as bi
 from exo_nodes.interfaces import walk as wi
 from exo_nodes.interfaces.walk_msgs import reference_of
+from exo_nodes.runtime.clocks import ClockCheck
 from exo_nodes.runtime.lifecycle import ExecutorKind, ExoLifecycleNode, run_node
 from exo_nodes.runtime.parameters import config_from_node, declare_config, on_set_parameters
 
@@ -84,7 +86,7 @@ class BrakeLogic(ExoLifecycleNode):
         # each value is range-checked when set; the cross-field rules (load_off < load_on, ...) on the whole
         # set when it is used (configure), so a parameter file applied one value at a time (`ros2 param
         # load`) is taken whole, whatever its order; an inconsistent set meanwhile is a WARN line
-        declare_config(self, BrakeConfig, validator=validate_config, validate_changes=False)
+        declare_config(self, NODE_DEFAULTS, validator=validate_config, validate_changes=False)
         self.add_on_set_parameters_callback(on_set_parameters(self, BrakeConfig))
         self.add_post_set_parameters_callback(self.on_parameters_set)
         declare_config(self, PolicyConfig)
@@ -112,6 +114,8 @@ class BrakeLogic(ExoLifecycleNode):
         self.max_tick_gap = 0.0
         self.brake_msgs = {b: bi.brake_msg(b) for b in Brake}  # published as they are (never modified)
         self.clock_handle = self.get_clock().handle  # see clock_ns
+        self.clocks = ClockCheck(self)  # one WARN if the foot loads' stamps are on another clock
+        self.wrench_topics = {leg: self.resolve_topic_name(bi.wrench_topic(leg)) for leg in Leg}
         # reports due (phase changes, one step's events with its clock time and state), oldest first
         self.pending: list[Phase | tuple[int, tuple[Event, ...], BrakeState]] = []
         self.pending_since = 0.0  # s (time.monotonic): when the oldest pending report was queued
@@ -203,8 +207,9 @@ class BrakeLogic(ExoLifecycleNode):
 
     def on_wrench(self, leg: Leg, msg: WrenchStamped) -> None:
         if self.state is not None:
-            handled = (msg.header.frame_id, bi.stamp_ns(msg.header.stamp))
-            self.apply(self.clock_ns(), (bi.wrench_sample(leg, msg, self.base),), handled=handled)
+            handled, ns = (msg.header.frame_id, bi.stamp_ns(msg.header.stamp)), self.clock_ns()
+            self.clocks.stamp(self.wrench_topics[leg], handled[1], ns)
+            self.apply(ns, (bi.wrench_sample(leg, msg, self.base),), handled=handled)
 
     def on_encoders(self, msg: JointState) -> None:
         if self.state is not None:

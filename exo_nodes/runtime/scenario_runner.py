@@ -1,7 +1,8 @@
 """Run brake scenarios (``exo_core.brake.scenario``) against a live ``brake_logic`` node over DDS.
 
 For each scenario :func:`run_dds` starts the node as a separate process (``-p autostart:=true`` and the
-scenario's ``config:`` as ``-p`` parameters), waits until every topic is matched on both sides (the
+scenario's contact table, ``config:`` applied, as ``-p`` parameters), waits until every topic is matched on
+both sides (the
 node's /diagnostics summary says it has our publishers) and its latched outputs are in, then publishes
 :func:`~exo_core.brake.scenario.expand`'s messages from this process at ``start + t`` (wrench header stamp =
 a base + ``sample.stamp``; a boolean contact carries no stamp, the node stamps it on receipt) and
@@ -86,6 +87,7 @@ from exo_core.brake.scenario import (
 )
 from exo_core.common.errors import ExoError
 from exo_core.common.types import Leg
+from exo_core.docs import leaves
 from exo_core.monitor.references import step_reference
 from exo_nodes.interfaces import brake as bi
 from exo_nodes.interfaces import walk as wi
@@ -177,7 +179,7 @@ def start_node(node_cmd: Sequence[str], parameters: list[str], log_dir: Path, la
     try:
         return spawn(argv, label, log_dir)
     except OSError as exc:
-        raise RunnerError(f"cannot start the node ({shlex.join(argv)}): {exc.strerror or exc}") from None
+        raise RunnerError(f"cannot start the node ({shlex.join(argv[:1])}): {exc.strerror or exc}") from None
 
 
 class BrakeLink:
@@ -516,7 +518,10 @@ class ScenarioRun:
                  allowance: float = 0.0) -> None:
         self.link, self.scenario, self.node_cmd, self.log_dir = link, scenario, list(node_cmd), log_dir
         self.allowance = allowance
-        self.parameters = node_parameters(dict(scenario.overrides))
+        # the scenario's whole contact table, not only its overrides: the node's defaults are not the
+        # table's (exo_core.brake.machine.NODE_DEFAULTS), and the pure run uses the table's
+        whole = {leaf.name: leaf.default for leaf in leaves(scenario.config)}
+        self.parameters = node_parameters({**whole, **scenario.overrides})
         self.exits: list[tuple[str, int | None, bool]] = []
         self.problems: list[str] = []
         self.starts = 0

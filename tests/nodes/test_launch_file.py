@@ -114,3 +114,27 @@ def test_the_launch_file_walks(ros_domain: int, processes: Processes, monkeypatc
     assert "walking (in lockstep with the brake logic)" in plant.stderr()
     for proc in reversed(procs):
         assert stop(proc).clean, proc.stderr()
+
+
+def test_nodes_started_with_their_defaults_walk(ros_domain: int, processes: Processes) -> None:
+    """``ros2 run exo_nodes <node>`` for every node, defaults only, plus ``use_sim_time:=true`` (ROS practice
+    in a simulated-time graph) and the brake logic's ``autostart:=true`` (a lifecycle node stays
+    unconfigured, both knees locked, until told): the graph walks (issue 15, "defaults that walk")."""
+    sim = ["-p", "use_sim_time:=true"]
+    for exe, extra in (("energy_monitor", sim), ("planner", sim),
+                       ("brake_logic", [*sim, "-p", "autostart:=true"]), ("plant", ["-p", "steps:=2"])):
+        processes.node(exe, *extra)
+    plant = processes.started[-1]
+    plant.wait_for_output("walked 2 steps", timeout=120.0)
+    assert "fell" not in plant.stderr() and "walking (in lockstep with the brake logic)" in plant.stderr()
+
+
+def test_a_brake_logic_on_the_wall_clock_says_so_in_one_warn_line(ros_domain: int,
+                                                                   processes: Processes) -> None:
+    brake = processes.node("brake_logic", "-p", "autostart:=true")  # no use_sim_time
+    processes.node("plant", "-p", "steps:=1")
+    brake.wait_for_output("runs on the wall clock", timeout=60.0)
+    lines = [line for line in brake.stderr().splitlines() if "runs on the wall clock" in line]
+    assert len(lines) == 1 and "[WARN]" in lines[0], lines
+    assert "/left/foot_wrench is stamped in simulated time" in lines[0] or "/right/foot_wrench" in lines[0]
+    assert "-p use_sim_time:=true" in lines[0]

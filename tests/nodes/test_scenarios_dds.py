@@ -118,7 +118,7 @@ def test_cli_text_report_exit_0(tmp_path: Path, ros_domain: int) -> None:
     (["run", "missing.yaml"], "exo: scenario file missing.yaml cannot be read: No such file or directory."),
     (["run", "--node-cmd", "", "scenarios/walk_80.yaml"], "exo: --node-cmd is empty"),
     (["run", "--node-cmd", "/nonexistent/brake_logic", "scenarios/walk_80.yaml"],
-     "exo: cannot start the node (/nonexistent/brake_logic --ros-args -p autostart:=true): No such file or "
+     "exo: cannot start the node (/nonexistent/brake_logic): No such file or "
      "directory"),
     ([], "exo scenario: error: name an action: run (see exo scenario --help)"),
 ])

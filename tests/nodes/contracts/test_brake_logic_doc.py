@@ -17,7 +17,7 @@ from rclpy.parameter import parameter_value_to_python
 from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 
 from exo_core import docs
-from exo_core.brake.machine import BrakeConfig
+from exo_core.brake.machine import NODE_DEFAULTS
 
 ROOT = Path(__file__).resolve().parents[3]
 DOC = ROOT / "msgs_doc" / "brake_logic.md"
@@ -51,7 +51,7 @@ def documented_parameters() -> dict[str, str]:
 def test_generated_parameter_table_is_current() -> None:
     stale = docs.regenerate(ROOT / "msgs_doc")
     assert str(DOC) not in stale, "regenerate: python -m exo_core.docs --write"
-    assert docs.parameter_table_markdown(BrakeConfig) in DOC.read_text(encoding="utf-8")
+    assert docs.parameter_table_markdown(NODE_DEFAULTS) in DOC.read_text(encoding="utf-8")
 
 
 def test_splice_replaces_only_its_block_and_needs_the_markers() -> None:

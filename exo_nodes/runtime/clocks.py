@@ -1,0 +1,46 @@
+"""A node on the wrong clock, said once: its own time and the stamps it receives are far apart.
+
+In the walking graph every node runs on the plant's ``/clock`` (``use_sim_time:=true``). A node started
+without it reads the wall clock (~1.8e9 s since 1970) while the plant stamps its messages in simulated time
+(seconds since the start), so timeouts and debounces measured against the node's clock mean nothing. Call
+:meth:`ClockCheck.stamp` with each stamped input; the first one more than :data:`GAP` from the node's clock
+gets one WARN line naming the node, the topic and the fix::
+
+    check = ClockCheck(node)
+    check.stamp(topic_name, stamp_ns, now_ns)   # in a subscription callback; free after it has warned
+"""
+
+from __future__ import annotations
+
+from rclpy.node import Node
+
+GAP = 3600.0  # s: further apart than any latency, closer than simulated time to the wall clock's epoch
+
+
+class ClockCheck:
+    """Warns once when a stamped input and the node's clock are on different time bases."""
+
+    def __init__(self, node: Node) -> None:
+        self.node = node
+        self.warned = False
+
+    def stamp(self, topic: str, stamp_ns: int, now_ns: int) -> None:
+        """One input stamped ``stamp_ns`` arriving at clock time ``now_ns`` (a zero stamp says nothing)."""
+        if self.warned or stamp_ns == 0:
+            return
+        gap = (now_ns - stamp_ns) * 1e-9
+        if abs(gap) < GAP:
+            return
+        self.warned = True
+        sim = bool(self.node.get_parameter("use_sim_time").value)
+        name = self.node.get_fully_qualified_name()
+        if gap > 0 and not sim:
+            why = (f"{name} runs on the wall clock, but {topic} is stamped in simulated time ({gap:.3g} s "
+                   "apart): start it with -p use_sim_time:=true, as every node of the graph")
+        elif gap < 0 and sim:
+            why = (f"{name} runs on simulated time (use_sim_time), but {topic} is stamped with the wall "
+                   f"clock ({-gap:.3g} s ahead): its publisher should run on /clock too")
+        else:
+            why = (f"{name}: {topic} is stamped {gap:.3g} s from this node's clock (a publisher on another "
+                   "clock?)")
+        self.node.get_logger().warning(why)
