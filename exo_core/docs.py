@@ -72,8 +72,9 @@ def format_value(value: Any) -> str:
         return str(value.value)
     if isinstance(value, bool):
         return "true" if value else "false"
-    if isinstance(value, float):
-        return f"{value:g}"
+    if isinstance(value, float):  # short where that is exact (0.002), else every digit (a radian value)
+        short = f"{value:g}"
+        return short if float(short) == value else repr(value)
     return str(value)
 
 

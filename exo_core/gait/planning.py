@@ -13,8 +13,9 @@ no ROS imports.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 from exo_core.common.config import check, param, spec_of
 from exo_core.common.errors import ExoError
@@ -32,11 +33,18 @@ def _like(cls: Any, name: str, default: Any = dataclasses.MISSING) -> Any:
 
 @dataclass(frozen=True)
 class GaitRequest:
-    """What walk is asked for: the gait (:class:`GaitSpec`) and the walker (model, payload, exoskeleton)."""
+    """What walk is asked for: the gait (:class:`GaitSpec`) and the walker (model, payload, exoskeleton).
+
+    Angles in radians (REP 103: these are node parameters); :attr:`spec` is the solver's, in degrees."""
+
+    #: Parameters of earlier versions, refused with the hint (``exo_nodes.runtime.parameters``).
+    RENAMED: ClassVar[dict[str, tuple[str, float]]] = {"trunk_angle": ("trunk_lean", math.pi / 180.0)}
 
     step_length: float = _like(GaitSpec, "step_length")
     step_duration: float = _like(GaitSpec, "step_duration")
-    trunk_angle: float = _like(GaitSpec, "trunk_angle")
+    trunk_lean: float = param(math.radians(-3.0), "q5 at both boundary configurations (negative = leaning "
+                              "forward; the gait spec's trunk_angle, in radians)", "rad", -math.pi / 4,
+                              math.pi / 4)
     payload_mass: float = _like(Payload, "mass")
     exo: bool = param(True, "the human wears the exoskeleton (knee brakes); false: the biped alone")
     model: str = param("", "model YAML file (any subset of the model's fields); empty: the paper's Table 1")
@@ -44,7 +52,7 @@ class GaitRequest:
     @property
     def spec(self) -> GaitSpec:
         """The gait part of the request."""
-        return GaitSpec(self.step_length, self.step_duration, self.trunk_angle)
+        return GaitSpec(self.step_length, self.step_duration, round(math.degrees(self.trunk_lean), 9))
 
     @property
     def case(self) -> Case:

@@ -32,7 +32,7 @@ Hybrid pieces, named apart:
   the human applies the planned joint impulses whatever the state; the ground and brake impulses
   follow from the contacts; each step reports its distance from the planned orbit.
 * **fall**: the plant stops and says why when the stance knee buckles beyond
-  ``fall_knee_flexion``, the hip drops below ``fall_hip_fraction`` of the leg length, the stance
+  ``fall_knee_bend``, the hip drops below ``fall_hip_fraction`` of the leg length, the stance
   foot would leave the ground (r_y < 0), the trunk tips beyond 60 deg, no touchdown comes within
   ``max_step_factor`` T, or the human cannot produce the double support. It never keeps walking
   silently.
@@ -47,6 +47,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 from enum import Enum
+from typing import ClassVar
 
 import numpy as np
 
@@ -102,7 +103,11 @@ class PlantEventKind(Enum):
 
 @dataclass(frozen=True)
 class PlantConfig:
-    """Parameters of the simulated plant."""
+    """Parameters of the simulated plant (angles in radians)."""
+
+    #: Parameters of earlier versions, refused with the hint (``exo_nodes.runtime.parameters``).
+    RENAMED: ClassVar[dict[str, tuple[str, float]]] = {"fall_knee_flexion": ("fall_knee_bend",
+                                                                             math.pi / 180.0)}
 
     brakes: BrakeProfile = param(BrakeProfile(), "the knee brakes: delays, jitter, holding torque")
     seed: int = param(0, "seed of the brakes' delay jitter (and, in the plant node, of the sensors' noise)",
@@ -111,8 +116,8 @@ class PlantConfig:
                                "m", 0.0, 0.05)
     min_swing_fraction: float = param(0.5, "no touchdown before this fraction of the plan's T", "", 0.0, 1.0)
     max_step_factor: float = param(1.5, "no touchdown within this many times T is a fall", "", 1.0, 10.0)
-    fall_knee_flexion: float = param(30.0, "a stance knee bent beyond this has buckled: a fall", "deg",
-                                     1.0, 120.0)
+    fall_knee_bend: float = param(math.radians(30.0), "a stance knee bent beyond this has buckled: a fall",
+                                  "rad", math.radians(1.0), math.radians(120.0))
     fall_hip_fraction: float = param(0.7, "hip below this fraction of the leg length: a fall", "", 0.1, 1.0)
     impulses: ImpulseMode = param(ImpulseMode.ADAPTIVE, "the human's double-support impulses")
     stand_time: float = param(1.0, "standing still in double support before the first step (a brake "
@@ -301,7 +306,7 @@ class Plant:
         foot = getattr(b.model, "contact_foot", b.model.foot)
         self._prm = fp.params(self.dyn.chain.g, self.dyn.chain.total_mass, foot.heel, foot.cop_end,
                               foot.ankle_height, T, b.l_shin, b.l_thigh, self.plan.spec.step_length,
-                              cfg.scuff_depth, cfg.min_swing_fraction * T, cfg.fall_knee_flexion,
+                              cfg.scuff_depth, cfg.min_swing_fraction * T, math.degrees(cfg.fall_knee_bend),
                               cfg.fall_hip_fraction * b.leg_length, cfg.max_step_factor * T,
                               cfg.max_release_wait, b.model.foot.ankle_height)
 
@@ -429,7 +434,7 @@ class Plant:
     def _fall_reason(self, q: Array, r: Array) -> str | None:
         cfg = self.config
         flex = math.degrees(q[1] - q[0])
-        if abs(flex) > cfg.fall_knee_flexion:
+        if abs(flex) > math.degrees(cfg.fall_knee_bend):
             return self._fall_text(fp.FALL_KNEE, flex)
         hip_y = float(self.biped.hip_from_stance(q)[1])
         if hip_y < cfg.fall_hip_fraction * self.biped.leg_length:
@@ -449,7 +454,7 @@ class Plant:
         stance = self._s.stance
         if code == fp.FALL_KNEE:
             return (f"the {stance.value} (stance) knee buckled: {value:.1f} deg "
-                    f"(limit {cfg.fall_knee_flexion:g} deg)")
+                    f"(limit {math.degrees(cfg.fall_knee_bend):.3g} deg)")
         if code == fp.FALL_HIP:
             return f"the hip dropped to {value:.3f} m"
         if code == fp.FALL_LIFT:

@@ -18,6 +18,7 @@ integrating and republishes the last state once a second.
 
 from __future__ import annotations
 
+import math
 import os
 import sys
 import time
@@ -125,7 +126,8 @@ class PlantNode(Node):
         if spec != self.plan.spec:
             try:
                 self.request = replace(self.request, step_length=spec.step_length,
-                                       step_duration=spec.step_duration, trunk_angle=spec.trunk_angle)
+                                       step_duration=spec.step_duration,
+                                       trunk_lean=math.radians(spec.trunk_angle))
                 _, self.plan = self.planner.solve(self.request, self.sim.plant.config.friction)
             except ExoError as exc:
                 self.get_logger().error(f"the planner's reference cannot be walked here: {exc}")

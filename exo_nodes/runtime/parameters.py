@@ -158,6 +158,7 @@ def declare_config(node: Node, config: Any, prefix: str = "", *, validator: Vali
     config_cls = config if isinstance(config, type) else type(config)
     leaf_list = leaves(config, prefix)
     overrides: Mapping[str, Parameter] | None = getattr(node, "_parameter_overrides", None)
+    renamed_check(config_cls, overrides or {})
     values = {leaf.name: to_config_value(leaf, leaf.default) for leaf in leaf_list}  # e.g. 0 -> 0.0
     if overrides is not None:
         values.update(_converted(leaf_list, {n: p.value for n, p in overrides.items()}))
@@ -182,6 +183,18 @@ def declare_config(node: Node, config: Any, prefix: str = "", *, validator: Vali
     known |= doubles
     if validate_changes:
         node.add_on_set_parameters_callback(on_set_parameters(node, config_cls, prefix, validator))
+
+
+def renamed_check(config_cls: type, overrides: Mapping[str, Parameter]) -> None:
+    """ParameterError for a start-up parameter that an earlier version had (the table's ``RENAMED``: old
+    name -> new name and the factor from the old unit to the new), naming the new one and the value."""
+    for old, (new, factor) in getattr(config_cls, "RENAMED", {}).items():
+        if old in overrides:
+            given = overrides[old].value
+            hint = (f": -p {new}:={float(given) * factor:.6g} for {old}:={given:g}"
+                    if isinstance(given, int | float) and not isinstance(given, bool) else "")
+            raise ParameterError(f"{old} is no longer a parameter: it is {new}, in SI units (radians, "
+                                 f"REP 103){hint}.")
 
 
 def numbers_as_doubles(names: set[str]) -> Callable[[list[Parameter]], list[Parameter]]:

@@ -99,6 +99,8 @@ def test_a_parameter_change_re_plans_and_bad_ones_are_refused(ros, planner) -> N
     ("step_length:=1.9", "no gait at step_length 1.9 m, step_duration 0.45 s (exo): the boundary-value "
                          "problem converged only on a branch that is not human-like (swing knee "
                          "hyper-extends by 29.7 deg)."),
+    ("trunk_angle:=-3.0", "trunk_angle is no longer a parameter: it is trunk_lean, in SI units (radians, REP "
+                          "103): -p trunk_lean:=-0.0523599 for trunk_angle:=-3."),  # degrees before
 ])
 def test_a_bad_start_up_request_is_one_line_and_exit_2(processes: Processes, override: str,
                                                        sentence: str) -> None:

@@ -51,7 +51,7 @@ def test_reference_is_the_plants_motion_on_the_left_foot(exo) -> None:
 def test_spec_round_trips_through_the_reference(exo) -> None:
     solver, plan = exo
     assert spec_from_reference(reference_samples(plan), solver.model.leg_length) == GaitSpec(0.5, 0.45, -3.0)
-    _, other = PLANNER.solve(GaitRequest(step_length=0.55, step_duration=0.5, trunk_angle=-5.0))
+    _, other = PLANNER.solve(GaitRequest(step_length=0.55, step_duration=0.5, trunk_lean=math.radians(-5.0)))
     back = spec_from_reference(reference_samples(other, Leg.RIGHT), 1.0, Leg.RIGHT)
     assert back == GaitSpec(0.55, 0.5, -5.0)
 
