@@ -65,7 +65,7 @@ from exo_core.gait.planning import GaitPlanner, GaitRequest
 from exo_core.model.biped import Biped, Case
 from exo_core.sim.closed_loop import LoopConfig, simulate
 from exo_core.sim.plant import PlantConfig
-from exo_nodes.runtime import registry
+from exo_nodes.runtime import launch_file, registry
 from exo_nodes.runtime.domains import free_domain
 from exo_nodes.runtime.processes import Child, spawn, stop
 
@@ -262,20 +262,42 @@ def config_of(config_cls: type, values: dict[str, Any]) -> Any:
         raise LaunchInputError(f"--params: {exc}") from None
 
 
+def launch_arguments(opts: Options, policy: Policy | None) -> dict[str, str]:
+    """The launch file's arguments (``launch/walk.launch.yaml``) for these options."""
+    args = {"steps": str(opts.steps), "exo": str(opts.exo).lower(), "real_time_factor": opts.real_time_factor,
+            "namespace": opts.namespace, "bag": str(opts.bag.resolve()) if opts.bag else ""}
+    if policy is not None:
+        args |= {"policy": policy.kind.value, "debounce": repr(policy.contact_config.debounce)}
+    return args
+
+
+def parameter_text(value: Any) -> str:
+    """A parameter value for ``-p name:=TEXT`` (rcl reads TEXT as YAML: strings quoted, '' included)."""
+    if isinstance(value, bool):
+        return str(value).lower()
+    return json.dumps(value) if isinstance(value, str) else repr(value)
+
+
 def node_commands(opts: Options) -> dict[str, list[str]]:
     """Each node's command line, in start order (the monitor first: it must hear the whole walk).
 
-    Later ROS arguments win (rcl): the defaults a ``--params`` file may change come before it (the brake
-    logic's debounce, the plant's standing time, the monitor's summary period), the launch's own settings
-    after it (``use_sim_time``,
-    ``exo``, ``steps``, ``paused``, the real-time factor, ``--brakes`` / ``--brake-delay``, ``--bag``,
-    ``autostart``).
+    The nodes, their names, namespace and parameters are the launch file's (:data:`launch_file.NAME`, read
+    by ``exo_nodes.runtime.launch_file``: what ``ros2 launch exo_nodes walk.launch.yaml`` starts with the
+    same arguments). Later ROS arguments win (rcl): the file's parameters and the defaults a ``--params``
+    file may change come before it (the brake logic's debounce, the plant's standing time, the monitor's
+    summary period), the launch's own settings after it (``use_sim_time``, ``exo``, ``steps``, ``paused``,
+    the real-time factor, the devices, ``--bag``, ``autostart``).
     """
-    def ros(defaults: list[str], own: list[str]) -> list[str]:
+    policy = brake_policy(opts) if opts.exo else None
+    graph = launch_file.read(launch_file.installed(), launch_arguments(opts, policy))
+
+    def ros(node: launch_file.LaunchNode, defaults: list[str], own: list[str]) -> list[str]:
+        given = [a for k, v in node.parameters.items() for a in ("-p", f"{k}:={parameter_text(v)}")]
         file = ["--params-file", str(opts.params)] if opts.params is not None else []
         first = [a for d in defaults for a in ("-p", d)]
         last = [a for o in ["use_sim_time:=true", *own] for a in ("-p", o)]
-        return ["--ros-args", "-r", f"__ns:={opts.namespace}", *first, *file, *last]
+        return ["--ros-args", "-r", f"__node:={node.name}", "-r", f"__ns:={node.namespace}", *given, *first,
+                *file, *last]
 
     exo = f"exo:={str(opts.exo).lower()}"
     plant = [exo, f"steps:={opts.steps}", "paused:=true", f"real_time_factor:={opts.real_time_factor}",
@@ -283,7 +305,6 @@ def node_commands(opts: Options) -> dict[str, list[str]]:
     if opts.sensors is not None:
         plant += [f"{leaf.name}:={leaf.default!r}" for leaf in leaves(opts.sensors, "sensors")
                   if leaf.name != "sensors.name"]
-    policy = brake_policy(opts) if opts.exo else None
     if policy is not None and policy.uses_joints:
         plant.append("encoders:=true")
     if opts.brakes is not None:
@@ -293,16 +314,23 @@ def node_commands(opts: Options) -> dict[str, list[str]]:
     elif opts.brake_delay is not None:
         plant.append(f"brakes.engage_delay:={opts.brake_delay!r}")
     bag = [f"bag:={opts.bag.resolve()}"] if opts.bag else []
-    nodes = {"energy_monitor": ros(["summary_period:=0.25"], bag), "planner": ros([], [exo])}
+    extra: dict[str, tuple[list[str], list[str]]] = {
+        "energy_monitor": (["summary_period:=0.25"], bag), "planner": ([], [exo]),
+        "plant": ([f"stand_time:={STAND_TIME!r}"], plant)}
     if policy is not None:
         settings = [f"debounce:={policy.contact_config.debounce!r}"]
         if policy.uses_joints:
             own = PolicyConfig.of(policy).predictive
             settings += [f"{leaf.name}:={leaf.default!r}" for leaf in leaves(own, "predictive")]
-        nodes["brake_logic"] = ros(settings, [f"policy:={policy.kind.value}", "autostart:=true"])
-    nodes["plant"] = ros([f"stand_time:={STAND_TIME!r}"], plant)
-    return {name: [sys.executable, "-m", registry.lookup(name).qualified_module, *args]
-            for name, args in nodes.items()}
+        extra["brake_logic"] = (settings, [f"policy:={policy.kind.value}", "autostart:=true"])
+    commands = {}
+    for node in graph:
+        if node.package != registry.PACKAGE or node.name not in extra:
+            raise LaunchInputError(f"{launch_file.installed()}: a node exo launch does not know: "
+                                   f"{node.package}/{node.executable} as {node.name}.")
+        commands[node.name] = [sys.executable, "-m", registry.lookup(node.executable).qualified_module,
+                               *ros(node, *extra[node.name])]
+    return commands
 
 
 def pick_domain() -> int:
