@@ -21,10 +21,11 @@ The other walker (the biped alone, or with ``--no-exo`` the exoskeleton) is comp
 ``exo_core.sim.closed_loop.simulate``, not launched: the same plant and brake logic, deterministic, in a few
 seconds, where a second graph would double the run time; the graph itself is checked against that
 closed loop by the tests. Brake logic: debounce 2 ms (the node's default), the setting of the simulated
-contacts (noise-free loads at 1 kHz). With the contact table's 20 ms the walker falls: the trailing knee is released only
-after its foot has been seen unloaded for the debounce, the human waits on both braked knees and cannot
-push off (``tests/core/sim/test_plant.py::test_closed_loop_release_delay_costs_the_human``). Even at 2 ms the
-late release costs the human ~40 % more than the paper's instantaneous timing (the plan's W).
+contacts (noise-free loads at 1 kHz). With the contact table's 20 ms the walker falls: the trailing knee
+is released only after its foot has been seen unloaded for the debounce, the human waits on both braked
+knees and cannot push off
+(``tests/core/sim/test_plant.py::test_closed_loop_release_delay_costs_the_human``). Even at 2 ms the late
+release costs the human ~40 % more than the paper's instantaneous timing (the plan's W).
 
 On a heavily loaded host the brake logic can be starved for more than its 50 ms stale timeout of
 simulated time; it then sees stale contacts, locks the swing knee, and the walker falls. The faults are

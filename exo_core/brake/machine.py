@@ -47,7 +47,9 @@ Scuff rejection (choice: "lock now, decide later")
 Fail-safe (``Phase.SAFE``: both knees locked)
     Entered with a ``FAULT`` event (reason, counter + 1) on: no valid sample of a foot for more than
     ``stale_timeout`` of clock time (``STALE``, checked on every step, timer ticks included; a foot
-    never heard from since the start counts from the start); a NaN/inf load, stamp or clock
+    never heard from since the start counts from the start; a sample stamped more than
+    ``stale_timeout`` before the clock is rejected as stale on arrival, named late, frozen or unset);
+    a NaN/inf load, stamp or clock
     (``NON_FINITE``); a load outside ``[load_min, load_max]`` (``OUT_OF_RANGE``); a stamp older than
     the foot's previous one, or a clock going backwards (``TIME_BACKWARDS``); both feet unloaded
     for ``max_flight_time`` of sample time (``FLIGHT``); the stance foot lifting off while the
@@ -118,6 +120,10 @@ class Phase(Enum):
 
 _STANCE_LEG = {Phase.LEFT_STANCE: Leg.LEFT, Phase.RIGHT_STANCE: Leg.RIGHT}
 _STANCE_PHASE = {Leg.LEFT: Phase.LEFT_STANCE, Leg.RIGHT: Phase.RIGHT_STANCE}
+
+
+#: s: a sample stamped this long before the clock was never stamped (ROS time 0, or another clock's epoch).
+STAMP_UNSET = 3600.0
 
 
 class Fault(Enum):
@@ -457,9 +463,19 @@ class _Step:
         if not math.isfinite(stamp):
             self.reject(leg, Fault.NON_FINITE, f"{leg.value} foot: sample stamp is {stamp!r}.", None)
             return
+        age = self.now - stamp
+        if age > STAMP_UNSET:  # never stamped (ROS time 0) or stamped on another clock
+            self.reject(leg, Fault.STALE, f"{leg.value} foot: sample stamped {age:.6g} s before the clock "
+                        "(a zero or unset stamp?).", None)
+            return
         if fs.last_stamp is not None and stamp < fs.last_stamp:
             self.reject(leg, Fault.TIME_BACKWARDS, f"{leg.value} foot: sample stamp {stamp:.6f} s is older "
                         f"than the previous one ({fs.last_stamp:.6f} s).", stamp)
+            return
+        if age > c.stale_timeout + EPS:  # stale on arrival: late, or a stamp that no longer advances
+            what = "the stamp repeats the previous one: frozen" if stamp == fs.last_stamp else "late"
+            self.reject(leg, Fault.STALE, f"{leg.value} foot: sample stamped {age:.6g} s before the clock "
+                        f"(stale_timeout {c.stale_timeout:g} s; {what}).", None)
             return
         load = s.load
         if load is None:

@@ -42,6 +42,7 @@ class BrakeClient:
         self.wrench = {leg: self.node.create_publisher(WrenchStamped, bi.wrench_topic(leg), bi.CONTACT_QOS)
                        for leg in Leg}
         self.loads = {Leg.LEFT: 350.0, Leg.RIGHT: 350.0}  # what the feeder publishes (N)
+        self.stamps: dict[Leg, int | None] = {Leg.LEFT: None, Leg.RIGHT: None}  # a fixed stamp (ns), else now
         self.injected: list[tuple[Leg, float]] = []  # one-off loads, published by the feeder in turn
 
     # --- outputs ---------------------------------------------------------------------------------------
@@ -97,7 +98,9 @@ class BrakeClient:
             while not stop.is_set():
                 stamp = time.time_ns()
                 for leg in Leg:
-                    self.wrench[leg].publish(bi.wrench_msg(self.loads[leg], stamp, f"{leg.value}_foot"))
+                    fixed = self.stamps[leg]
+                    self.wrench[leg].publish(bi.wrench_msg(self.loads[leg], stamp if fixed is None else fixed,
+                                                           f"{leg.value}_foot"))
                 if self.injected:
                     leg, load = self.injected.pop(0)
                     self.wrench[leg].publish(bi.wrench_msg(load, time.time_ns(), f"{leg.value}_foot"))

@@ -186,6 +186,28 @@ def test_nan_load_is_a_fault_on_diagnostics(ros, processes: Processes) -> None:
     assert stop(proc).clean
 
 
+@pytest.mark.parametrize("frozen, named", [(False, "a zero or unset stamp?"), (True, "frozen")])
+def test_a_zero_or_frozen_stamp_is_named_and_counted(ros, processes: Processes, frozen: bool,
+                                                      named: str) -> None:
+    """A foot publisher that leaves header.stamp at zero, or repeats one stamp: its samples are stale on
+    arrival, rejected with that said (not "no valid contact data" while 200 Hz input arrives), counted."""
+    import time
+
+    client = BrakeClient(ros)
+    proc = processes.node("brake_logic", "-p", "autostart:=true")
+    with client.feeding():
+        client.ready(proc)
+        client.wait_commands(LOCKED, LOCKED, Phase.DOUBLE_SUPPORT)
+        k = len(client.diagnostics.messages)
+        client.stamps[Leg.LEFT] = time.time_ns() if frozen else 0
+        _, status = client.wait_status(bi.EVENT, is_event("fault", "stale"), after=k)
+        assert status.message.startswith("left foot: sample stamped ") and named in status.message, \
+            status.message
+        client.wait_status(bi.SUMMARY, lambda v: int(v["rejected_samples"]) >= 10, after=k)
+        assert client.commands()[:2] == (LOCKED, LOCKED)  # contact unknown: both knees stay locked
+    assert stop(proc).clean
+
+
 def test_brake_commands_go_out_first_phase_and_events_reported_after_in_order(
         ros_domain: int, monkeypatch: pytest.MonkeyPatch) -> None:
     """In-process, not spun (the report timer never fires by itself): what each step publishes at once and
