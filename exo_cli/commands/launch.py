@@ -60,7 +60,13 @@ from exo_cli.options import add_device_args, add_policy_args
 from exo_core.brake.machine import NODE_DEFAULTS, BrakeConfig
 from exo_core.brake.policies import Policy, PolicyConfig, PolicyKind
 from exo_core.common.errors import ExoError
-from exo_core.devices.profiles import BrakeProfile, SensorProfile, load_brakes, load_sensors
+from exo_core.devices.profiles import (
+    BrakeProfile,
+    SensorProfile,
+    load_brakes,
+    load_sensors,
+    profile_names,
+)
 from exo_core.docs import leaves
 from exo_core.gait.planning import GaitPlanner, GaitRequest
 from exo_core.model.biped import Biped, Case
@@ -269,6 +275,9 @@ def launch_arguments(opts: Options, policy: Policy | None) -> dict[str, str]:
             "namespace": opts.namespace, "bag": str(opts.bag.resolve()) if opts.bag else ""}
     if policy is not None:
         args |= {"policy": policy.kind.value, "debounce": repr(policy.contact_config.debounce)}
+    for kind, profile in (("sensors", opts.sensors), ("brakes", opts.brakes)):
+        if profile is not None and profile.name in profile_names(kind):  # a file's values come as -p
+            args[kind] = profile.name
     return args
 
 

@@ -4,8 +4,9 @@
 what ``ros2 launch exo_nodes walk.launch.yaml`` runs on a full ROS 2 install) through :func:`read`, so the
 two start the same graph. ``ros2 launch`` cannot be installed here; this reads the part of the frontend
 the file uses: ``arg`` (``default``, overridden by ``name:=value``), ``node`` (``pkg``, ``exec``, ``name``,
-``namespace``, ``if``, ``param`` name/value), the substitutions ``$(var NAME)`` and ``$(eval EXPR)``, and
-parameter values typed as launch_ros types them (a YAML scalar, else the text itself)::
+``namespace``, ``if``, ``param`` name/value or ``from`` a parameter file), the substitutions ``$(var NAME)``,
+``$(find-pkg-share exo_nodes)`` and ``$(eval EXPR)``, and parameter values typed as launch_ros types them
+(a YAML scalar, else the text itself)::
 
     for node in read(installed(), {"steps": "4", "policy": "predictive"}):
         print(node.executable, node.namespace, node.name, node.parameters)
@@ -27,6 +28,7 @@ from exo_core.common.errors import ExoError
 
 NAME = "walk.launch.yaml"
 VAR = re.compile(r"\$\(var ([A-Za-z_][A-Za-z0-9_]*)\)")
+SHARE = re.compile(r"\$\(find-pkg-share ([A-Za-z_][A-Za-z0-9_]*)\)")
 EVAL = re.compile(r"^\$\(eval (.*)\)$", re.S)
 
 
@@ -45,11 +47,41 @@ class LaunchNode:
     parameters: dict[str, Any]
 
 
+def share_directory(package: str = "exo_nodes") -> Path:
+    """``$(find-pkg-share exo_nodes)``: ``<prefix>/share/exo_nodes`` of this install, else the source tree
+    (whose ``launch/`` and ``config/`` are what is installed there)."""
+    share = Path(sys.prefix) / "share" / package
+    if package != "exo_nodes":
+        raise LaunchFileError(f"$(find-pkg-share {package}): only exo_nodes is known to this reader.")
+    return share if (share / "launch" / NAME).is_file() else Path(__file__).resolve().parents[2]
+
+
 def installed() -> Path:
     """The walking graph's launch file of this install (``<prefix>/share/exo_nodes/launch/``), else the
     source tree's (``launch/``)."""
-    share = Path(sys.prefix) / "share" / "exo_nodes" / "launch" / NAME
-    return share if share.is_file() else Path(__file__).resolve().parents[2] / "launch" / NAME
+    return share_directory() / "launch" / NAME
+
+
+def parameter_file(path: Path, node: str) -> dict[str, Any]:
+    """The parameters a ``--params-file`` gives ``node`` (``/**``, then its own name), dotted names flat."""
+    try:
+        doc = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (OSError, yaml.YAMLError) as exc:
+        raise LaunchFileError(f"parameter file {path} cannot be read: {exc}") from None
+    out: dict[str, Any] = {}
+
+    def flat(prefix: str, values: Mapping[str, Any]) -> None:
+        for key, value in values.items():
+            if isinstance(value, dict):
+                flat(f"{prefix}{key}.", value)
+            else:
+                out[prefix + key] = value
+
+    for key in ("/**", node, f"/{node}"):
+        section = doc.get(key) if isinstance(doc, dict) else None
+        if isinstance(section, dict) and isinstance(section.get("ros__parameters"), dict):
+            flat("", section["ros__parameters"])
+    return out
 
 
 def _substitute(text: str, args: Mapping[str, str], path: Path) -> str:
@@ -58,7 +90,7 @@ def _substitute(text: str, args: Mapping[str, str], path: Path) -> str:
             raise LaunchFileError(f"{path}: $(var {m.group(1)}) names no launch argument.")
         return args[m.group(1)]
 
-    text = VAR.sub(var, text)
+    text = SHARE.sub(lambda m: str(share_directory(m.group(1))), VAR.sub(var, text))
     m = EVAL.match(text)
     if m is None:
         return text
@@ -105,8 +137,14 @@ def read(path: Path, arguments: Mapping[str, str]) -> list[LaunchNode]:
                                       f"{condition!r}.")
             if condition in ("false", "0"):
                 continue
-            params = {p["name"]: _typed(_substitute(p["value"], args, path)) if isinstance(p["value"], str)
-                      else p["value"] for p in body.get("param", [])}
+            params: dict[str, Any] = {}
+            for p in body.get("param", []):  # in order: a later value wins
+                if "from" in p:
+                    params.update(parameter_file(Path(_substitute(p["from"], args, path)), body["name"]))
+                else:
+                    value = p["value"]
+                    params[p["name"]] = (_typed(_substitute(value, args, path)) if isinstance(value, str)
+                                         else value)
             namespace = _substitute(str(body.get("namespace", "/")), args, path)
             nodes.append(LaunchNode(body["pkg"], body["exec"], body.get("name", body["exec"]),
                                     "/" + namespace.strip("/"), params))

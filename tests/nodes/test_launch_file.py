@@ -126,3 +126,23 @@ def test_exo_launch_starts_what_the_launch_file_starts() -> None:
             assert cmd[cmd.index("--ros-args") + 1:][:4] == ["-r", f"__node:={n.name}", "-r",
                                                              f"__ns:={n.namespace}"]
             assert all(f"{k}:={parameter_text(v)}" in cmd for k, v in n.parameters.items()), (n.name, cmd)
+
+
+def test_device_profiles_are_launch_arguments_through_generated_parameter_files() -> None:
+    """``sensors:=`` and ``brakes:=`` load ``config/<kind>/<profile>.yaml`` (generated from the shipped
+    profiles, installed under share/exo_nodes/config) into the plant's parameters."""
+    from exo_core.devices.profiles import load_brakes, load_sensors, profile_names
+    from exo_core.docs import leaves, regenerate_config
+
+    assert regenerate_config(ROOT / "config") == [], "run python -m exo_core.docs --write"
+    share = Path(sys.prefix) / "share" / registry.PACKAGE / "config"
+    for kind, load in (("sensors", load_sensors), ("brakes", load_brakes)):
+        for name in profile_names(kind):
+            rel = Path(kind) / f"{name}.yaml"
+            assert (share / rel).read_text() == (ROOT / "config" / rel).read_text(), f"reinstall: {rel}"
+            plant = read(LAUNCH, {kind: name})[3].parameters
+            want = {leaf.name: leaf.default for leaf in leaves(load(name), kind)}
+            assert {k: plant[k] for k in want} == want, (kind, name)
+    plant = read(LAUNCH, {"sensors": "insole-200", "brakes": "em-brake", "steps": "3"})[3].parameters
+    assert plant["sensors.insole.rate"] == 200.0 and plant["brakes.engage_delay"] == 0.015
+    assert plant["steps"] == 3  # the file's own values after the profiles

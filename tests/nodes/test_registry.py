@@ -80,6 +80,9 @@ def test_pyproject_data_files_install_the_index_entries() -> None:
     assert files["share/exo_nodes"] == ["package.xml"]
     assert files["share/exo_nodes/launch"] == ["launch/walk.launch.yaml"]
     assert files["share/exo_nodes/rosdep"] == ["rosdep/exo_nodes.yaml"]
+    for kind in ("sensors", "brakes"):  # the generated device-profile parameter files (config/)
+        shipped = sorted(f"config/{kind}/{p.name}" for p in (ROOT / "config" / kind).glob("*.yaml"))
+        assert files[f"share/exo_nodes/config/{kind}"] == shipped
     assert sorted(files.get("lib/exo_nodes", [])) == sorted(f"exo_nodes/launchers/{n}" for n in ENTRIES)
     assert (ROOT / "resource" / "exo_nodes").read_bytes() == b""
 
