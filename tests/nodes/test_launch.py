@@ -238,12 +238,15 @@ def test_brakes_profile_sets_the_plants_brake_parameters_and_the_reference() -> 
     parse = build_parser().parse_args
     opts = options_of(parse(["launch", "--brakes", "em-brake", "--brake-delay", "0.02"]))
     assert opts.brakes == replace(load_brakes("em-brake"), engage_delay=0.02)
-    plant = node_commands(opts)["plant"]
-    assert [a for a in plant if a.startswith("brakes.")] == [
-        "brakes.engage_delay:=0.02", "brakes.release_delay:=0.01", "brakes.jitter:=0.2",
-        "brakes.holding_torque:=190.0"]
-    plain = node_commands(options_of(parse(["launch", "--brake-delay", "0.01"])))["plant"]
-    assert [a for a in plain if a.startswith("brakes.")] == ["brakes.engage_delay:=0.01"]
+    def effective(cmd: list[str]) -> dict[str, str]:  # rcl: the last -p of a name wins
+        return dict(a.split(":=", 1) for a in cmd if a.startswith("brakes."))
+
+    plant = effective(node_commands(opts)["plant"])
+    assert plant == {"brakes.engage_delay": "0.02", "brakes.release_delay": "0.01", "brakes.jitter": "0.2",
+                     "brakes.holding_torque": "190.0", "brakes.name": '"em-brake"'}  # the launch file's
+    plain = effective(node_commands(options_of(parse(["launch", "--brake-delay", "0.01"])))["plant"])
+    assert plain == {"brakes.engage_delay": "0.01", "brakes.release_delay": "0.0", "brakes.jitter": "0.0",
+                     "brakes.holding_torque": "1000000.0", "brakes.name": '"ideal"'}
 
 
 def test_sensors_and_policy_set_the_plant_and_the_brake_logic() -> None:
