@@ -42,11 +42,19 @@ class ParamVerbs:
         self.node = ros.node("param_verbs")
 
     def call(self, srv: Any, target: str, service: str, request: Any) -> Any:
-        client = self.node.create_client(srv, f"/{target}/{service}")
-        assert client.wait_for_service(timeout_sec=30.0), f"/{target}/{service} did not appear"
-        future = client.call_async(request)
-        wait_for(future.done, 30.0, f"a reply from /{target}/{service}")
-        return future.result()
+        """One request, asked again (up to 3 times, a new client each) when no reply comes: right after a
+        node restarts, a request can go to the endpoint of the process that just exited (CI saw one lost
+        so). The services are idempotent: the node's verdict is its reply, not the transport's loss."""
+        for _ in range(3):
+            client = self.node.create_client(srv, f"/{target}/{service}")
+            assert client.wait_for_service(timeout_sec=30.0), f"/{target}/{service} did not appear"
+            future = client.call_async(request)
+            try:
+                wait_for(future.done, 10.0, f"a reply from /{target}/{service}")
+                return future.result()
+            except TimeoutError:
+                self.node.destroy_client(client)
+        raise AssertionError(f"no reply from /{target}/{service} to 3 requests")
 
     def dump(self, target: str) -> dict[str, Any]:
         """Every parameter of ``target``, name -> value (what ``ros2 param dump`` writes)."""
@@ -116,5 +124,6 @@ def test_a_dump_fed_back_gives_the_configuration_back(node: str, ros: RosSession
     assert stop(proc).clean, proc.stderr()
 
     again = processes.node(node, "--params-file", str(file))  # the dump as the only start-up input
+    again.wait_for_output("ready (start-up", timeout=120.0)
     assert verbs.dump(node) == dumped
     assert stop(again).clean, again.stderr()
