@@ -220,7 +220,8 @@ def brake_policy(opts: Options) -> Policy:
 
 
 def node_parameters(path: Path | None, node: str) -> dict[str, Any]:
-    """The parameters a ``--params-file`` gives ``node`` (``/**`` sections, then the node's own)."""
+    """The parameters a ``--params-file`` gives ``node`` (``/**`` sections, then the node's own), dotted
+    names flat (``exo_nodes.runtime.launch_file``, as rcl reads the file)."""
     if path is None:
         return {}
     try:
@@ -230,16 +231,14 @@ def node_parameters(path: Path | None, node: str) -> dict[str, Any]:
     if not isinstance(doc, dict):
         raise LaunchInputError(f"--params {path} is not a mapping of node names to ros__parameters.")
     out: dict[str, Any] = {}
-    keys = [k for k in ("/**", "**") if k in doc]
-    keys += [k for k in doc if isinstance(k, str) and k not in keys and k.strip("/").split("/")[-1] == node]
-    for key in keys:  # wildcards first, then the node by its name in any namespace
+    for key in launch_file.sections(doc, node):  # wildcards first, then the node in any namespace
         section = doc.get(key)
         if section is None:
             continue
         values = section.get("ros__parameters") if isinstance(section, dict) else None
         if not isinstance(values, dict):
             raise LaunchInputError(f"--params {path}: section {key!r} has no ros__parameters mapping.")
-        out.update(values)
+        out.update(launch_file.flat(values))
     return out
 
 

@@ -62,25 +62,37 @@ def installed() -> Path:
     return share_directory() / "launch" / NAME
 
 
+def sections(doc: Mapping[Any, Any], node: str) -> list[str]:
+    """The keys of a parameter file's mapping that apply to ``node``: the wildcards first, then the node by
+    its name in any namespace (``plant``, ``/plant``, ``/exo/plant``)."""
+    keys = [k for k in ("/**", "**") if k in doc]
+    named = [k for k in doc if isinstance(k, str) and k not in keys and k.strip("/").split("/")[-1] == node]
+    return keys + named
+
+
+def flat(values: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """``ros__parameters`` with nested mappings as dotted names (``sensors: {insole: {rate: 200}}`` ->
+    ``sensors.insole.rate``), as rcl reads them."""
+    out: dict[str, Any] = {}
+    for key, value in values.items():
+        if isinstance(value, dict):
+            out.update(flat(value, f"{prefix}{key}."))
+        else:
+            out[prefix + key] = value
+    return out
+
+
 def parameter_file(path: Path, node: str) -> dict[str, Any]:
-    """The parameters a ``--params-file`` gives ``node`` (``/**``, then its own name), dotted names flat."""
+    """The parameters a ``--params-file`` gives ``node`` (:func:`sections`), dotted names flat."""
     try:
         doc = yaml.safe_load(path.read_text(encoding="utf-8"))
     except (OSError, yaml.YAMLError) as exc:
         raise LaunchFileError(f"parameter file {path} cannot be read: {exc}") from None
     out: dict[str, Any] = {}
-
-    def flat(prefix: str, values: Mapping[str, Any]) -> None:
-        for key, value in values.items():
-            if isinstance(value, dict):
-                flat(f"{prefix}{key}.", value)
-            else:
-                out[prefix + key] = value
-
-    for key in ("/**", node, f"/{node}"):
-        section = doc.get(key) if isinstance(doc, dict) else None
+    for key in sections(doc, node) if isinstance(doc, dict) else []:
+        section = doc[key]
         if isinstance(section, dict) and isinstance(section.get("ros__parameters"), dict):
-            flat("", section["ros__parameters"])
+            out.update(flat(section["ros__parameters"]))
     return out
 
 
