@@ -310,6 +310,13 @@ def _finish(node: Node, stop: _Stop) -> None:
             log.error(f"{what} failed while stopping ({stop.reason}): {exc!r}")
 
 
+def _left_start(args: list[str] | None, why: startup.Interrupted) -> int:
+    """The node was left while constructed, for signal ``why.signal``: one line, status 0."""
+    prog = startup.node_name() if args is None else args[0]
+    print(f"{prog}: {why.signal} while starting (constructing the node): exiting", file=sys.stderr)
+    return 0
+
+
 def run_node(node_factory: Callable[[], Node], args: list[str] | None = None,
              executor: ExecutorKind = "single") -> int:
     """Run one node until SIGINT/SIGTERM (or an error); returns the process exit status.
@@ -341,10 +348,12 @@ def run_node(node_factory: Callable[[], Node], args: list[str] | None = None,
         except ExoError as exc:
             print(f"{startup.node_name() if args is None else args[0]}: error: {exc}", file=sys.stderr)
             return 2
+        except Exception as exc:  # a signal's Interrupted (a SystemExit), or wrapped in another exception
+            if (why := startup.interrupted_by(exc)) is None:
+                raise
+            return _left_start(args, why)
         except startup.Interrupted as exc:
-            prog = startup.node_name() if args is None else args[0]
-            print(f"{prog}: {exc.signal} while starting (constructing the node): exiting", file=sys.stderr)
-            return 0
+            return _left_start(args, exc)
         if kind != executor:
             node.get_logger().info(f"{EXECUTOR_ENV}={kind}: on the {kind} executor instead of {executor}")
         autostart(node)

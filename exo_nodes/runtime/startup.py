@@ -87,6 +87,20 @@ def interrupt(signame: str) -> None:
         raise Interrupted(_Pending.signal)
 
 
+def interrupted_by(exc: BaseException) -> Interrupted | None:
+    """The :class:`Interrupted` that ``exc`` is or was raised from (its ``__cause__``/``__context__`` chain),
+    else None. Numba turns an exception raised in a Python callback of compiled code (a signal handler
+    running inside ``_numba_unpickle``) into a ``SystemError`` raised from it."""
+    seen: set[int] = set()
+    e: BaseException | None = exc
+    while e is not None and id(e) not in seen:
+        if isinstance(e, Interrupted):
+            return e
+        seen.add(id(e))
+        e = e.__cause__ or e.__context__
+    return None
+
+
 def done() -> None:
     """The start-up is over (the node is constructed, or it was left): a signal not raised yet is the
     running node's to handle (``run_node`` has recorded it), later compiles are left alone."""
@@ -143,7 +157,8 @@ def _early(signum: int, frame: FrameType | None) -> None:
 def install_early_handlers() -> None:
     """SIGINT and SIGTERM leave the process at once, with status 0 and one line on stderr (for the import of
     a node module; ``run_node`` replaces them); a dependency that is not installed ends it with one line
-    (:func:`missing_dependency`, status 1) instead of a traceback."""
+    (:func:`missing_dependency`, status 1) instead of a traceback, and so does a signal whose
+    :class:`Interrupted` came out wrapped in another exception (:func:`interrupted_by`)."""
     for s in (signal.SIGINT, signal.SIGTERM):
         signal.signal(s, _early)
     sys.excepthook = _missing_dependency
@@ -168,6 +183,9 @@ def missing_dependency(exc: ModuleNotFoundError) -> str:
 def _missing_dependency(kind: type[BaseException], exc: BaseException, tb: Any) -> None:
     if isinstance(exc, ModuleNotFoundError) and exc.name:
         print(missing_dependency(exc), file=sys.stderr)
+    elif interrupted_by(exc) is not None:  # a signal while importing, wrapped by a callback's caller
+        sys.stderr.flush()
+        os._exit(0)  # _early has written its line; an excepthook cannot set the exit status otherwise
     else:
         sys.__excepthook__(kind, exc, tb)
 

@@ -78,6 +78,39 @@ def test_a_signal_while_the_node_imports_its_modules_ends_it_cleanly(
     assert rc == 0 and f"{sig.name} while starting" in err and "Traceback" not in err, err
 
 
+WRAPPED = """import os, signal, sys, time
+from exo_nodes.runtime.lifecycle import run_node
+def construct():  # Numba's way: an exception raised in a Python callback of compiled code comes out wrapped
+    try:
+        os.kill(os.getpid(), signal.SIG{sig})
+        time.sleep(30.0)
+    except BaseException as exc:
+        raise SystemError("CPUDispatcher(<function f>) returned a result with an exception set") from exc
+sys.exit(run_node(construct, ["plant"]))
+"""
+
+
+@pytest.mark.parametrize("sig", ["INT", "TERM"])
+def test_a_signal_wrapped_in_another_exception_while_constructing_still_ends_it_cleanly(sig: str) -> None:
+    # seen in CI: SIGINT during the plant's gait solve landed in numba's _numba_unpickle callback
+    p = subprocess.run([sys.executable, "-c", WRAPPED.format(sig=sig)], capture_output=True, text=True,
+                       timeout=HANG, cwd=ROOT)
+    assert p.returncode == 0, p.stderr
+    assert p.stderr.strip() == f"plant: SIG{sig} while starting (constructing the node): exiting", p.stderr
+
+
+def test_an_interrupt_is_found_through_the_exceptions_raised_from_it() -> None:
+    try:
+        try:
+            raise startup.Interrupted("SIGINT")
+        except BaseException as inner:
+            raise SystemError("wrapped") from inner
+    except SystemError as outer:
+        found = startup.interrupted_by(outer)
+    assert found is not None and found.signal == "SIGINT"
+    assert startup.interrupted_by(RuntimeError("no signal")) is None
+
+
 def test_only_a_node_process_installs_the_early_handlers() -> None:
     assert started_as_node(["python", "-m", "exo_nodes.nodes.plant", "--ros-args"])
     assert not started_as_node(["python", "-m", "pytest", "tests"])
