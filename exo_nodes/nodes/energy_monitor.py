@@ -29,6 +29,7 @@ from exo_core.monitor.energy import DoubleSupport, EnergyMeter, MonitorConfig, S
 from exo_nodes.interfaces import brake as bi
 from exo_nodes.interfaces import walk as wi
 from exo_nodes.interfaces.qos import deeper
+from exo_nodes.runtime.clocks import ClockCheck
 from exo_nodes.runtime.lifecycle import ExecutorKind, executor_kind, run_node
 from exo_nodes.runtime.parameters import config_from_node, declare_config
 from exo_nodes.runtime.recorder import DEPTH, Recorder, Tap
@@ -73,6 +74,8 @@ class EnergyMonitor(Node):
         self.status_name = self.get_fully_qualified_name().lstrip("/")
         self.meter = EnergyMeter(cfg.meter)
         self.base: bi.TimeBase | None = None  # meter time 0 = the first stamp received
+        self.clocks = ClockCheck(self)  # one WARN if the joint states' stamps are on another clock
+        self.joints_topic = self.resolve_topic_name(wi.JOINT_STATES_TOPIC)
         self.energy = self.create_publisher(Float64MultiArray, wi.ENERGY_TOPIC, wi.EVENT_QOS)
         self.diagnostics = self.create_publisher(DiagnosticArray, bi.DIAGNOSTICS_TOPIC, bi.DIAGNOSTICS_QOS)
         taps = {wi.JOINT_STATES_TOPIC: Tap(JointState, wi.STREAM_QOS, self.on_joint_state),
@@ -97,6 +100,8 @@ class EnergyMonitor(Node):
         return self.base.seconds(ns)
 
     def on_joint_state(self, msg: JointState) -> None:
+        now = self.get_clock().now().nanoseconds
+        self.clocks.stamp(self.joints_topic, bi.stamp_ns(msg.header.stamp), now)
         t = self.seconds(msg.header.stamp)
         self.report(self.meter.joint_state(t, msg.name, msg.velocity, msg.effort))
 

@@ -47,12 +47,13 @@ from exo_core.monitor.references import (
     reference_samples,
     spec_from_reference,
 )
-from exo_core.sim.lockstep import LockstepPlant, Pacer, PlantRunConfig, Tick
+from exo_core.sim.lockstep import LockstepPlant, Pacer, PlantRunConfig, Tick, sim_ns
 from exo_core.sim.plant import Plant, PlantConfig, PlantSample
 from exo_core.sim.sensors import ENCODERS, Reading, foot_source, source
 from exo_nodes.interfaces import brake as bi
 from exo_nodes.interfaces import walk as wi
 from exo_nodes.interfaces import walk_msgs as m
+from exo_nodes.runtime.clocks import ClockCheck
 from exo_nodes.runtime.lifecycle import ExecutorKind, run_node
 from exo_nodes.runtime.parameters import config_from_node, declare_config
 from exo_nodes.runtime.startup import load_kernels
@@ -102,6 +103,7 @@ class PlantNode(Node):
             self.create_subscription(Bool, bi.brake_topic(leg), partial(self.on_brake, leg), bi.LATCHED_QOS)
         self.acks = self.create_subscription(JointState, bi.ACK_TOPIC, self.on_ack, bi.ACK_QOS)
         self.create_subscription(JointTrajectory, wi.REFERENCE_TOPIC, self.on_reference, wi.LATCHED_QOS)
+        self.clocks = ClockCheck(self, is_clock=True)  # one WARN for a planner stamping on another clock
         self.add_on_set_parameters_callback(self.on_set)
         self.add_post_set_parameters_callback(self.on_changed)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -121,6 +123,7 @@ class PlantNode(Node):
         self.on_timer()
 
     def on_reference(self, msg: JointTrajectory) -> None:
+        self.clocks.stamp(wi.REFERENCE_TOPIC, bi.stamp_ns(msg.header.stamp), sim_ns(self.sim.plant.time))
         ref = m.reference_of(msg)
         spec = spec_from_reference(ref, self.sim.plant.biped.leg_length)
         if spec != self.plan.spec:

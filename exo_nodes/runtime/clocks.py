@@ -8,6 +8,10 @@ gets one WARN line naming the node, the topic and the fix::
 
     check = ClockCheck(node)
     check.stamp(topic_name, stamp_ns, now_ns)   # in a subscription callback; free after it has warned
+
+The plant *is* the clock (``ClockCheck(node, is_clock=True)``, ``now_ns`` its simulated time): an input
+far from it comes from a publisher on another clock, which the line names (the planner started without
+``use_sim_time`` stamps its reference with the wall clock).
 """
 
 from __future__ import annotations
@@ -20,21 +24,34 @@ GAP = 3600.0  # s: further apart than any latency, closer than simulated time to
 class ClockCheck:
     """Warns once when a stamped input and the node's clock are on different time bases."""
 
-    def __init__(self, node: Node) -> None:
+    def __init__(self, node: Node, is_clock: bool = False) -> None:
         self.node = node
+        self.is_clock = is_clock
         self.warned = False
 
+    def publishers(self, topic: str) -> str:
+        """The nodes publishing ``topic`` (resolved; fully qualified, comma separated; "unknown" if none is seen)."""
+        infos = self.node.get_publishers_info_by_topic(topic)
+        names = sorted({f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos})
+        return ", ".join(names) or "unknown"
+
     def stamp(self, topic: str, stamp_ns: int, now_ns: int) -> None:
-        """One input stamped ``stamp_ns`` arriving at clock time ``now_ns`` (a zero stamp says nothing)."""
+        """One input on ``topic`` (relative or resolved) stamped ``stamp_ns`` arriving at clock time ``now_ns``
+        (a zero stamp says nothing)."""
         if self.warned or stamp_ns == 0:
             return
         gap = (now_ns - stamp_ns) * 1e-9
         if abs(gap) < GAP:
             return
         self.warned = True
+        topic = self.node.resolve_topic_name(topic)
         sim = bool(self.node.get_parameter("use_sim_time").value)
         name = self.node.get_fully_qualified_name()
-        if gap > 0 and not sim:
+        if self.is_clock:
+            why = (f"{topic} is stamped {-gap:.3g} s from the simulated time {name} publishes on /clock: its "
+                   f"publisher ({self.publishers(topic)}) runs on another clock; start it with "
+                   "-p use_sim_time:=true, as every node of the graph")
+        elif gap > 0 and not sim:
             why = (f"{name} runs on the wall clock, but {topic} is stamped in simulated time ({gap:.3g} s "
                    "apart): start it with -p use_sim_time:=true, as every node of the graph")
         elif gap < 0 and sim:

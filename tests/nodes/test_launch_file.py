@@ -15,9 +15,14 @@ from pathlib import Path
 
 import pytest
 import yaml
-from _harness import Processes, find_executable, start_process, stop
+from _harness import DOMAIN_RANGE, NodeProcess, Processes, find_executable, start_process, stop, wait_for
+from diagnostic_msgs.msg import DiagnosticArray
+from test_launch import closed_loop
 
+from exo_core.model.biped import Case
+from exo_nodes.interfaces import brake as bi
 from exo_nodes.runtime import registry
+from exo_nodes.runtime.domains import free_domain
 from exo_nodes.runtime.launch_file import LaunchFileError, read
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -58,24 +63,54 @@ def test_pip_install_puts_the_launch_file_under_share() -> None:
     assert installed.read_text(encoding="utf-8") == LAUNCH.read_text(encoding="utf-8")
 
 
-@pytest.mark.parametrize("policy, namespace", [("contact", "/exo"), ("predictive", "/exo2")])
-def test_the_launch_file_walks(ros_domain: int, processes: Processes, monkeypatch: pytest.MonkeyPatch,
-                               policy: str, namespace: str) -> None:
-    monkeypatch.setenv("AMENT_PREFIX_PATH", sys.prefix)  # ros2 run's lookup of pkg/exec
+def start_graph(processes: Processes, args: dict[str, str], domain: int) -> list[NodeProcess]:
+    """The launch file's nodes started as ``ros2 launch`` starts them (the installed launcher of pkg/exec,
+    ``__node``/``__ns`` remaps, the parameters in a ``--params-file``), in ROS domain ``domain``."""
     procs = []
-    args = {"steps": "2", "real_time_factor": "max", "policy": policy, "namespace": namespace}
     for n in read(LAUNCH, args):
-        processes.log_dir.mkdir(parents=True, exist_ok=True)
-        file = processes.log_dir / f"{n.name}.params.yaml"  # launch_ros hands parameters over in a file
+        log_dir = processes.log_dir / args["namespace"].strip("/")
+        log_dir.mkdir(parents=True, exist_ok=True)
+        file = log_dir / f"{n.name}.params.yaml"
         file.write_text(yaml.safe_dump({"/**": {"ros__parameters": n.parameters}}), encoding="utf-8")
         argv = [str(find_executable(n.package, n.executable)), "--ros-args", "-r", f"__node:={n.name}",
                 "-r", f"__ns:={n.namespace}", "--params-file", str(file)]
-        procs.append(processes.add(start_process(argv, n.name, processes.log_dir)))
-    plant = procs[-1]
-    plant.wait_for_output("walked 2 steps", timeout=120.0)
-    assert "walking (in lockstep with the brake logic)" in plant.stderr()
-    for proc in reversed(procs):
-        assert stop(proc).clean, proc.stderr()
+        procs.append(processes.add(start_process(argv, n.name, log_dir, env={"ROS_DOMAIN_ID": str(domain)})))
+    return procs
+
+
+def test_two_graphs_from_the_launch_file_walk_side_by_side(ros, ros_domain: int, processes: Processes,
+                                                          monkeypatch: pytest.MonkeyPatch) -> None:
+    """The recipe of docs/usage.md: one simulated exoskeleton per ROS domain (``/clock`` is per domain),
+    each graph in its own namespace. Both walks run at once, each in lockstep with its own brake logic, and
+    the contact graph's steps are the closed loop's (what it walks alone, tests/nodes/test_launch.py)."""
+    monkeypatch.setenv("AMENT_PREFIX_PATH", sys.prefix)  # ros2 run's lookup of pkg/exec
+    other = free_domain(DOMAIN_RANGE)  # held by this process: never the test run's own
+    assert other != ros_domain
+    steps: dict[int, float] = {}  # the /exo plant's step statuses (this test's domain): step -> W
+
+    def diagnostics(msg: DiagnosticArray) -> None:
+        for st in msg.status:
+            if st.name == "exo/plant: step":
+                values = {kv.key: kv.value for kv in st.values}
+                steps[int(float(values["step"]))] = float(values["W"])
+
+    sub = ros.node("watcher").create_subscription(DiagnosticArray, bi.DIAGNOSTICS_TOPIC, diagnostics,
+                                                  bi.DIAGNOSTICS_QOS)
+    graphs = {"/exo": start_graph(processes, {"steps": "2", "real_time_factor": "max", "policy": "contact",
+                                              "namespace": "/exo"}, ros_domain),
+              "/exo2": start_graph(processes, {"steps": "2", "real_time_factor": "max",
+                                               "policy": "predictive", "namespace": "/exo2"}, other)}
+    for procs in graphs.values():
+        procs[-1].wait_for_output("walked 2 steps", timeout=240.0)
+    for ns, procs in graphs.items():
+        err = procs[-1].stderr()
+        assert "walking (in lockstep with the brake logic)" in err and "silent for" not in err, (ns, err)
+    wait_for(lambda: len(steps) == 2, 10.0, "the /exo plant's two step statuses")
+    assert sub.get_publisher_count() >= 1
+    assert [steps[k] for k in sorted(steps)] == pytest.approx(closed_loop(Case.EXO, 2), rel=1e-9), steps
+    for procs in graphs.values():
+        for proc in reversed(procs):
+            assert stop(proc).clean, proc.stderr()
 
 
 def test_nodes_started_with_their_defaults_walk(ros_domain: int, processes: Processes) -> None:
@@ -89,6 +124,8 @@ def test_nodes_started_with_their_defaults_walk(ros_domain: int, processes: Proc
     plant = processes.started[-1]
     plant.wait_for_output("walked 2 steps", timeout=120.0)
     assert "fell" not in plant.stderr() and "walking (in lockstep with the brake logic)" in plant.stderr()
+    for proc in processes.started:  # every node on the plant's clock: no false alarm
+        assert "clock" not in "".join(line for line in proc.stderr().splitlines() if "[WARN]" in line)
 
 
 def test_a_brake_logic_on_the_wall_clock_says_so_in_one_warn_line(ros_domain: int,
@@ -100,6 +137,24 @@ def test_a_brake_logic_on_the_wall_clock_says_so_in_one_warn_line(ros_domain: in
     assert len(lines) == 1 and "[WARN]" in lines[0], lines
     assert "/left/foot_wrench is stamped in simulated time" in lines[0] or "/right/foot_wrench" in lines[0]
     assert "-p use_sim_time:=true" in lines[0]
+
+
+def test_a_planner_and_a_monitor_on_the_wall_clock_are_named_in_one_warn_line_each(
+        ros_domain: int, processes: Processes) -> None:
+    """The planner stamps its reference with its clock: the plant (the clock) names it; the monitor
+    compares the joint states' stamps with its own clock."""
+    monitor = processes.node("energy_monitor")  # neither with use_sim_time
+    processes.node("planner")
+    processes.node("brake_logic", "-p", "use_sim_time:=true", "-p", "autostart:=true")
+    plant = processes.node("plant", "-p", "steps:=1")
+    plant.wait_for_output("runs on another clock", timeout=60.0)
+    monitor.wait_for_output("runs on the wall clock", timeout=60.0)
+    lines = [line for line in plant.stderr().splitlines() if "clock" in line and "[WARN]" in line]
+    assert len(lines) == 1 and "/reference is stamped" in lines[0], lines
+    assert "publisher (/planner)" in lines[0] and "-p use_sim_time:=true" in lines[0], lines
+    lines = [line for line in monitor.stderr().splitlines() if "runs on the wall clock" in line]
+    assert len(lines) == 1 and "[WARN]" in lines[0], lines
+    assert "/joint_states is stamped in simulated time" in lines[0], lines
 
 
 def test_exo_launch_starts_what_the_launch_file_starts() -> None:
