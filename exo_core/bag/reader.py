@@ -253,7 +253,8 @@ def _read_summary(rf: _RecordFile, scan: _FileScan) -> bool:
     if footer.summary_crc:
         crc = zlib.crc32(summary + rf.read(foot_at, 1 + 8 + 16))
         if crc != footer.summary_crc:
-            raise CorruptBagError(f"{where}: CRC mismatch (damaged summary)")
+            raise CorruptBagError(f"{where}: CRC mismatch (damaged summary): `exo bag info --verify` says "
+                                  "what else is damaged, `exo bag recover` rebuilds it from the chunks")
     stats = None
     pos = 0
     chunk_indexes: list[ChunkIndex] = []
@@ -295,6 +296,14 @@ def _read_summary(rf: _RecordFile, scan: _FileScan) -> bool:
                               f"per-channel counts ({sum(scan.counts.values())})")
     if stats.message_count:
         scan.start, scan.end = stats.message_start_time, stats.message_end_time
+        held = [ci for ci in chunk_indexes if ci.message_index_offsets]  # chunks with messages
+        first = min((ci.message_start_time for ci in held), default=scan.start)
+        last = max((ci.message_end_time for ci in held), default=scan.end)
+        if (first, last) != (scan.start, scan.end):  # the chunk indexes are the data's own account
+            scan.warnings.append(f"{rf.path}: the Statistics record says the messages span "
+                                 f"{scan.start}-{scan.end} ns, the chunk indexes {first}-{last} ns: "
+                                 "the chunk indexes' span is shown")
+            scan.start, scan.end = first, last
     scan.intact_end = rf.size
     scan.complete = True
     return True
@@ -602,8 +611,12 @@ def _read_metadata_yaml(path: Path) -> dict[str, Any]:
         doc = _yaml_load(path.read_text(encoding="utf-8"))
     except OSError as exc:
         raise BagError(f"cannot read {where}: {exc.strerror or exc}") from None
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark
+        at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        raise CorruptBagError(f"{where} is not YAML{at}: {exc.problem or exc.context}") from None
     except (yaml.YAMLError, UnicodeDecodeError) as exc:
-        raise CorruptBagError(f"{where} is not YAML: {exc}") from None
+        raise CorruptBagError(f"{where} is not YAML: {' '.join(str(exc).split())}") from None
     if not isinstance(doc, dict) or not isinstance(doc.get("rosbag2_bagfile_information"), dict):
         raise CorruptBagError(f"{where} has no rosbag2_bagfile_information mapping")
     info = doc["rosbag2_bagfile_information"]
@@ -633,7 +646,8 @@ def _bag_files(path: Path) -> tuple[Path, list[Path], dict[str, Any] | None]:
                 p = path / Path(rel).name
                 if not p.is_file():
                     raise CorruptBagError(f"{meta_path} lists {rel}, which does not exist in {path}")
-                files.append(p)
+                if p not in files:  # a file listed twice is read once (open_bag warns)
+                    files.append(p)
             return path, files, meta
         files = sorted(path.glob("*.mcap"), key=_split_index)
         if not files:
@@ -831,7 +845,10 @@ def open_bag(path: str | os.PathLike[str], *, allow_truncated: bool = False) -> 
         if not scan.complete and not allow_truncated:
             raise TruncatedBagError(
                 f"{f}: truncated MCAP file ({scan.problem}; no summary: the writer was probably killed): "
-                f"run `exo bag recover {bag}` to rebuild it, or read it with allow_truncated=True")
+                f"run `exo bag recover {bag}` to rebuild it, or play its intact part with --allow-truncated")
         _validate_channels(scan)
         scans.append(scan)
+    if meta is not None and len(files) < len(meta["relative_file_paths"]):
+        scans[0].warnings.append(f"{bag / 'metadata.yaml'} lists a file more than once: read once "
+                                 f"(`exo bag recover --reindex {bag}` rewrites it)")
     return Bag(bag, scans, meta, allow_truncated)

@@ -30,14 +30,15 @@ class ClockCheck:
         self.warned = False
 
     def publishers(self, topic: str) -> str:
-        """The nodes publishing ``topic`` (resolved; fully qualified, comma separated; "unknown" if none is seen)."""
+        """The nodes publishing ``topic`` (resolved): fully qualified, comma separated ("unknown": none
+        seen)."""
         infos = self.node.get_publishers_info_by_topic(topic)
         names = sorted({f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos})
         return ", ".join(names) or "unknown"
 
     def stamp(self, topic: str, stamp_ns: int, now_ns: int) -> None:
-        """One input on ``topic`` (relative or resolved) stamped ``stamp_ns`` arriving at clock time ``now_ns``
-        (a zero stamp says nothing)."""
+        """One input on ``topic`` (relative or resolved) stamped ``stamp_ns`` arriving at clock time
+        ``now_ns`` (a zero stamp says nothing)."""
         if self.warned or stamp_ns == 0:
             return
         gap = (now_ns - stamp_ns) * 1e-9

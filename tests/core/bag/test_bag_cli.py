@@ -90,15 +90,18 @@ def test_recover_rewrites_a_killed_bag_and_reports_kept_and_lost(tmp_path: Path,
     assert rc == 0 and err == ""
     lines = out.splitlines()
     assert lines[0] == f"{bag}: {readable} messages kept, 1 lost (at least)"
-    assert lines[1].startswith(f"  rec_0.mcap: rewritten: {readable} messages kept, ")
-    assert "1 cut-off record(s) lost" in lines[1] and lines[1].endswith("original kept as rec_0.mcap.orig")
+    assert lines[1] == "  no metadata.yaml: written from the files"  # the writer was killed before it
+    assert lines[2].startswith(f"  rec_0.mcap: rewritten: {readable} messages kept, ")
+    assert "1 cut-off record(s) lost" in lines[2] and lines[2].endswith("original kept as rec_0.mcap.orig")
+    assert lines[3].startswith("    bytes ") and "Chunk record cut off by the end of the file" in lines[3]
     assert lines[-1] == "  metadata.yaml rewritten"
     assert (bag / "rec_0.mcap.orig").is_file() and (bag / "metadata.yaml").is_file()
     info = open_bag(bag).info  # complete and indexed now: no allow_truncated needed
     assert info.message_count == readable and not info.truncated
     rc, out, _ = run(capsys, "bag", "recover", str(bag))
     assert rc == 0
-    assert out.splitlines()[0] == f"{bag}: nothing to recover ({readable} messages, all files complete)"
+    assert out.splitlines()[0] == (f"{bag}: nothing to recover ({readable} messages, all files intact; "
+                                   "nothing was changed)")
 
 
 def test_recover_without_backup(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -148,6 +151,40 @@ def test_foreign_and_corrupt_input_is_one_line_exit_2(tmp_path: Path, capsys: py
         rc, out, err = run(capsys, "bag", verb, str(path))
         assert rc == 2 and out == "", (path, out)
         one_line_error(err, *parts)
+
+
+def test_info_verify_reads_every_chunk_and_names_the_damage(tmp_path: Path,
+                                                             capsys: pytest.CaptureFixture[str]) -> None:
+    rc, out, err = run(capsys, "bag", "info", "--verify", str(FIXTURE))
+    assert rc == 0 and err == "" and out.splitlines()[-1] == "Verified:          every record and CRC intact"
+    bag = ticks(tmp_path / "flip")
+    mcap = bag / "flip_0.mcap"
+    data = bytearray(mcap.read_bytes())
+    data[200] ^= 0x01  # inside the first chunk: the summary still reads
+    mcap.write_bytes(bytes(data))
+    rc, out, err = run(capsys, "bag", "info", str(bag))
+    assert rc == 0 and "Messages:          300" in out  # the summary's account, read fast
+    rc, out, err = run(capsys, "bag", "info", "--verify", str(bag))
+    assert rc == 1 and "Messages:          300" in out
+    damage = [line for line in out.splitlines() if line.startswith("Damage:")]
+    assert len(damage) == 1 and "CRC does not match its data (damaged chunk)" in damage[0], out
+    one_line_error(err, str(bag), f"exo bag recover {bag}")
+    rc, out, _ = run(capsys, "bag", "recover", str(bag))
+    assert rc == 0 and "1 damaged chunk(s) dropped" in out and "CRC does not match" in out
+    rc, out, _ = run(capsys, "bag", "info", "--verify", str(bag))
+    assert rc == 0 and "Verified:" in out and "Damage:" not in out
+    mcap = damaged_summary(tmp_path / "dmg")  # info alone refuses it; --verify says why, in full
+    rc, out, err = run(capsys, "bag", "info", "--verify", str(mcap))
+    assert rc == 1 and out.startswith("Damage:") and "summary section: CRC mismatch" in out
+    one_line_error(err, f"exo bag recover {mcap}")
+
+
+def test_garbage_metadata_yaml_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    bag = ticks(tmp_path / "g")
+    (bag / "metadata.yaml").write_text("rosbag2_bagfile_information: [\n  version: {9\n")
+    rc, out, err = run(capsys, "bag", "info", str(bag))
+    assert rc == 2 and out == ""
+    one_line_error(err, "metadata.yaml is not YAML at line ")
 
 
 def test_bag_without_verb(capsys: pytest.CaptureFixture[str]) -> None:
