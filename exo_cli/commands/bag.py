@@ -67,7 +67,7 @@ def cmd_info(args: argparse.Namespace) -> int:
     if bag is not None and args.topic_name:
         print("\n".join(t.name for t in bag.info.topics))
     elif bag is not None:
-        print(bag.info.format())
+        print(bag.info.format(bag.services()))
     if args.verify:
         lab = "{:<19}".format
         lines = [lab("Damage:") + d for d in damage] or [lab("Verified:") + "every record and CRC intact"]

@@ -10,6 +10,7 @@ from typing import Any
 
 from exo_core.bag.errors import CorruptBagError
 from exo_core.bag.msgdefs import MessageDefinition, message_definition
+from exo_core.bag.services import decodable
 from exo_core.common.errors import ExoError
 
 # ----------------------------------------------------------------------------------- CDR helpers
@@ -57,7 +58,8 @@ def deserialize(type_name: str, data: bytes, *, definition: MessageDefinition | 
 
 def _decode(name: str, text: str, data: bytes, *, where: str) -> Any:
     try:
-        dec = _decoders(name, text)[name]
+        dname, dtext = decodable(name, text)  # a service event's .srv schema: the event's definition
+        dec = _decoders(dname, dtext)[dname]
     except Exception as exc:
         raise CorruptBagError(f"{where}: schema {name} does not parse as ros2msg: {exc!r}") from None
     try:

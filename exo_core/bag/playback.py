@@ -51,6 +51,7 @@ from exo_core.bag.errors import PlaybackError
 from exo_core.bag.names import expand_topic
 from exo_core.bag.qos import PublisherQos, adapt_recorded_qos, parse_qos_yaml
 from exo_core.bag.reader import TopicInfo
+from exo_core.bag.services import is_service_event
 from exo_core.common.config import param
 from exo_core.common.errors import ExoError
 
@@ -200,9 +201,13 @@ def plan_topics(topics: Iterable[TopicInfo], selection: TopicFilter = TopicFilte
     plans: list[TopicPlan] = []
     warnings: list[str] = []
     names = set()
+    services = []
     for t in topics:
         names.add(t.name)
         if not selection.allows(t.name):
+            continue
+        if is_service_event(t.name, t.type):
+            services.append(t.name)
             continue
         if t.name in overrides:
             qos, note = overrides[t.name], "QoS override"
@@ -220,6 +225,8 @@ def plan_topics(topics: Iterable[TopicInfo], selection: TopicFilter = TopicFilte
         if other.type != p.type:
             raise PlaybackError(f"{other.topic} ({other.type}) and {p.topic} ({p.type}) would both be "
                                 f"published on {p.output}; a topic has one type.")
+    if services:
+        warnings.append(f"service events are not replayed: skipped {', '.join(services)}.")
     for name in sorted(set(remaps) - names):
         warnings.append(f"remap source {name} is not a topic of the bag.")
     for name in sorted(set(overrides) - names):

@@ -10,7 +10,7 @@ import re
 import struct
 import time
 import zlib
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, BinaryIO, NamedTuple
@@ -35,6 +35,7 @@ from exo_core.bag.cdr import _decode, _decoders
 from exo_core.bag.errors import BagError, CorruptBagError, TruncatedBagError
 from exo_core.bag.format import _FOOTER_LEN, _MAX_TIME, _MAX_UNCOMPRESSED, MAGIC
 from exo_core.bag.qos import parse_qos_yaml
+from exo_core.bag.services import ServiceInfo, count_events, decodable, is_service_event, service_of
 from exo_core.bag.yamlout import _yaml_load
 from exo_core.common.errors import ExoError
 
@@ -478,7 +479,8 @@ def _validate_channels(scan: _FileScan) -> None:
         except UnicodeDecodeError:
             raise CorruptBagError(f"{scan.path}: Schema record {s.id} ({s.name}) is not UTF-8 text") from None
         try:
-            ok = s.name in _decoders(s.name, text)
+            name, text = decodable(s.name, text)  # a service event's .srv schema: the event's definition
+            ok = name in _decoders(name, text)
         except Exception as exc:
             raise CorruptBagError(f"{scan.path}: Schema record {s.id} ({s.name}) does not parse as ros2msg: "
                                   f"{exc!r}") from None
@@ -565,8 +567,9 @@ class BagInfo:
         """Last minus first log time (ns); 0 for an empty bag."""
         return self.end_ns - self.start_ns
 
-    def format(self) -> str:
-        """A ``ros2 bag info``-style text block."""
+    def format(self, services: Sequence[ServiceInfo] = ()) -> str:
+        """A ``ros2 bag info``-style text block; service-event topics are shown as ``services``
+        (:meth:`Bag.services`) and not among the topics, as rosbag2 Jazzy does."""
 
         def size(n: float) -> str:
             for unit in ("B", "KiB", "MiB", "GiB"):
@@ -592,8 +595,15 @@ class BagInfo:
             lines += [lab("Duration:") + "0.000000000s"]
         lines.append(lab("Messages:") + str(self.message_count))
         topics = [f"Topic: {t.name} | Type: {t.type} | Count: {t.message_count} | "
-                  f"Serialization Format: {t.serialization_format}" for t in self.topics]
+                  f"Serialization Format: {t.serialization_format}" for t in self.topics
+                  if not is_service_event(t.name, t.type)]
         lines.append(lab("Topic information:") + ("\n" + " " * 19).join(topics))
+        if services:
+            lines.append(lab("Service:") + str(len(services)))
+            rows = [f"Service: {v.name} | Type: {v.type} | Request Count: {v.request_count} | "
+                    f"Response Count: {v.response_count} | Serialization Format: {v.serialization_format}"
+                    for v in services]
+            lines.append("Service information: " + ("\n" + " " * 21).join(rows))
         if self.truncated:
             lines.append(lab("Note:") + "truncated (writer killed?); run `exo bag recover` to repair")
         lines += [lab("Warning:") + w for w in self.warnings]
@@ -737,6 +747,20 @@ class Bag:
             start_ns=min((f.start_ns for f in nonempty), default=0),
             end_ns=max((f.end_ns for f in nonempty), default=0), topics=topics, ros_distro=distro,
             metadata_version=version, truncated=self.truncated, warnings=tuple(warnings))
+
+    def services(self) -> tuple[ServiceInfo, ...]:
+        """The recorded services (their ``_service_event`` topics), with their distinct requests and
+        responses counted from the events (this reads those topics' messages)."""
+        events = {t.name: t for t in self.info.topics if is_service_event(t.name, t.type)}
+        out = []
+        for topic, t in sorted(events.items()):
+            try:
+                requests, responses = count_events(r.data for r in self.records([topic]))
+            except ValueError as exc:
+                raise CorruptBagError(f"{self.path}: {topic}: {exc}") from None
+            name, kind = service_of(topic, t.type)
+            out.append(ServiceInfo(name, kind, requests, responses, t.serialization_format))
+        return tuple(out)
 
     def schema_text(self, topic: str) -> str:
         """The ``ros2msg`` schema text stored for ``topic``."""
