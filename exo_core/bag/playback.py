@@ -509,7 +509,7 @@ class Player:
         self._cond = threading.Condition()
         self._ctl = _Control()
         self.clock = PlayClock(start_ns, now_ns(), rate, start_paused)
-        self.clock.hold(True, now_ns())  # until the first pass begins
+        self.clock.held = True  # until the first pass begins: bag time stands at start_ns exactly
         self.lateness = Lateness()
         self.published = 0
         self.first_publish_ns = self.last_publish_ns = 0  # steady times of the first and last publish
@@ -627,8 +627,9 @@ class Player:
     def _begin_pass(self, ev: LoopStart) -> bool:
         with self._cond:
             self.loop = ev.loop
-            self.clock.jump(ev.start_ns, self._now())
-            self.clock.hold(True, self._now())
+            now = self._now()
+            self.clock.hold(True, now)  # held first, then set: /clock shows start_ns, never a step past it
+            self.clock.jump(ev.start_ns, now)
             wake = self._now() + ev.delay_ns
             while not self._ctl.stopped and self._now() < wake:
                 self._cond.wait((wake - self._now()) / 1e9)

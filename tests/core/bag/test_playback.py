@@ -381,6 +381,24 @@ def test_progress_line(bag: Any) -> None:
     assert line.startswith("[DONE]  Bag Time 1700000000.") and "Pass 1  Rate 50  Published 15" in line
 
 
+def test_clock_never_shows_a_time_past_the_start_before_playing_nor_steps_back() -> None:
+    """/clock before and at the start of a pass shows the window's start exactly, and bag time never goes
+    back within a pass (issue 16: it started 27-41 us ahead, then stepped back to the start)."""
+    steady = [10**9]
+
+    def now_ns() -> int:  # every read of the steady clock takes 30 us
+        steady[0] += 30_000
+        return steady[0]
+
+    seen: list[int] = []
+    events = [LoopStart(0, T0, 2 * MS)] + [Item(i, T0 + i * MS, "/a", "/a", b"") for i in range(5)]
+    player = Player(events, lambda item: seen.append(player.bag_time()), start_ns=T0, now_ns=now_ns,
+                    spin_margin=0.0)
+    assert player.bag_time() == T0
+    player.run()
+    assert seen == sorted(seen) and seen[0] >= T0 and len(seen) == 5
+
+
 def test_a_publish_error_ends_the_run() -> None:
     def fail(item: Item) -> None:
         raise RuntimeError("boom")
