@@ -33,8 +33,13 @@ reported (``brake logic fault: stale ...``) so such a run reads as disturbed by 
 The plant stands :data:`STAND_TIME` s (not 1 s) before the first step, so that the brake logic's restart
 recovery has margin; the reference closed loop stands as long.
 
+SIGINT or SIGTERM stops the nodes in the same order, exit status 130; a second one within 1 s is the same
+request, a later one leaves at once (``_Interrupt``). Killed (even ``kill -9``), this command's nodes get
+SIGTERM (``PR_SET_PDEATHSIG``) and stop as on a signal: the monitor closes the bag complete and indexed.
+
 Exit status: 0 the walk completed; 1 the walker fell (the reason is printed), a node failed, or the
-deadline passed; 2 bad input (options, the parameter file, an existing bag, a gait that cannot be solved).
+deadline passed; 2 bad input (options, the parameter file, an existing bag, a gait that cannot be solved);
+130 interrupted.
 """
 
 from __future__ import annotations
@@ -74,7 +79,7 @@ from exo_core.sim.closed_loop import LoopConfig, simulate
 from exo_core.sim.plant import PlantConfig
 from exo_nodes.runtime import launch_file, registry
 from exo_nodes.runtime.domains import free_domain
-from exo_nodes.runtime.processes import Child, spawn, stop
+from exo_nodes.runtime.processes import REPEAT_WINDOW, Child, spawn, stop
 
 NAMESPACE = "/exo"  # the graph's default namespace: /exo/joint_states, /exo/plant...
 NAME_TOKEN = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
@@ -486,8 +491,28 @@ def start(commands: dict[str, list[str]], env: dict[str, str], log_dir: Path) ->
             for name, argv in commands.items()}
 
 
-def _terminate(signum: int, frame: Any) -> None:
-    raise KeyboardInterrupt  # SIGTERM to this command: stop the nodes as for a Ctrl-C
+class _Interrupt:
+    """SIGINT or SIGTERM to this command. The first raises KeyboardInterrupt: the nodes are stopped in order,
+    the monitor last (its bag ends complete and indexed), exit status 130. A repeat within
+    :data:`~exo_nodes.runtime.processes.REPEAT_WINDOW` s (1 s) of the first is the same request (Ctrl-C
+    pressed twice, a CI's SIGTERM then SIGINT) and is ignored; a later one leaves at once, status 130,
+    without waiting for the nodes: each gets its parent-death SIGTERM and ends on its own, a node already
+    stopping with its cleanup (``exo_nodes.runtime.lifecycle``)."""
+
+    def __init__(self) -> None:
+        self.first = 0.0  # time.monotonic() at the first signal (0: none yet)
+
+    def __call__(self, signum: int, frame: Any) -> None:
+        now = time.monotonic()
+        if not self.first:
+            self.first = now
+            raise KeyboardInterrupt
+        if now - self.first < REPEAT_WINDOW:
+            return
+        name = signal.Signals(signum).name
+        os.write(2, f"exo launch: {name} again {now - self.first:.1f} s after the first: leaving now; the "
+                 "nodes end on their own (SIGTERM at this process's exit)\n".encode())
+        os._exit(130)
 
 
 def stop_all(procs: list[Child]) -> list[str]:
@@ -602,12 +627,15 @@ def cmd_launch(args: argparse.Namespace) -> int:
         policy = brake_policy(opts)
         say(f"brake logic: {policy.kind.value} policy, debounce {policy.contact_config.debounce:g} s "
             f"(two insole samples); sensors {devices(opts)[0].name}, brakes {devices(opts)[1].name}")
-    previous = signal.signal(signal.SIGTERM, _terminate)
+    handler = _Interrupt()  # SIGINT too, unless ignored (a background job of a non-interactive shell)
+    previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)
+                if s == signal.SIGTERM or signal.getsignal(s) is signal.default_int_handler}
     try:
         procs = start(node_commands(opts), env, log_dir)
         return run(opts, procs, log_dir)
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for s, h in previous.items():
+            signal.signal(s, h)
 
 
 def node_env() -> dict[str, str]:

@@ -14,8 +14,9 @@ brake controller needs on top: Python signal handlers that keep the context vali
 :meth:`ExoLifecycleNode.on_halt` at once on a signal (main thread) or a callback error (executor thread),
 then ``on_exit``, the lifecycle ``shutdown`` transition and a short flush; a signal while the node is still
 being constructed (solving, compiling kernels) leaves at once (``exo_nodes.runtime.startup``), and once it
-spins it logs ``ready (start-up X s)``. Exit status 0 after a signal,
-1 after an exception in a callback, 2 for a bad start-up parameter (one line on stderr).
+spins it logs ``ready (start-up X s)``. A repeated signal within 1 s, or after the parent's death, is the
+same request; a later one leaves at once, without cleanup (:meth:`_Stop.handler`). Exit status 0 after a
+signal, 1 after an exception in a callback, 2 for a bad start-up parameter (one line on stderr).
 :class:`ExoLifecycleNode` refuses unavailable lifecycle transitions with a reply instead of dying, and
 logs failing transition callbacks. Executors: ``"single"`` (``SingleThreadedExecutor``, the default) or
 ``"events"`` (``rclpy.experimental.EventsExecutor``, spun in slices); ``EXO_EXECUTOR`` puts every node on
@@ -54,6 +55,7 @@ from rclpy.task import Future
 from exo_core.common.errors import ExoError
 from exo_nodes.runtime import startup
 from exo_nodes.runtime.parameters import undeclared_overrides
+from exo_nodes.runtime.processes import REPEAT_WINDOW, parent_gone
 
 AUTOSTART = "autostart"
 FLUSH_TIMEOUT = 0.1  # s: longest wait for subscribers to acknowledge the last reliable messages (see above)
@@ -183,19 +185,34 @@ class _Stop:
         self.reason = "shutdown"
         self.error: BaseException | None = None
         self.since = 0.0  # time.monotonic() at the signal or the error
+        self.signalled = 0.0  # time.monotonic() at the first signal (0: none)
+        self.parent = os.getppid()
         self._read, self._write = os.pipe()
         os.set_blocking(self._read, False)
         os.set_blocking(self._write, False)
 
     def handler(self, signum: int, frame: FrameType | None) -> None:
+        """SIGINT/SIGTERM. The first asks the node to stop. A repeated one while it stops is the same request,
+        and the cleanup goes on, when it comes within :data:`~exo_nodes.runtime.processes.REPEAT_WINDOW` s
+        (1 s) of the first, or once the parent process has died or is dying
+        (:func:`~exo_nodes.runtime.processes.parent_gone`): a launcher's parent-death signal, which a
+        dying multithreaded parent sends once per thread, or a forwarded signal followed by that. Any
+        other repeat (a second Ctrl-C once the cleanup has run a while and hangs, a launcher's escalation
+        to SIGTERM after 5 s) leaves at once, status 128 + the signal's number, without cleanup."""
+        name, now = signal.Signals(signum).name, time.monotonic()
         if self.requested:
             if self.starting:  # the start-up is already being left (a repeated signal: the same request)
                 return
-            # second signal: the cleanup hangs, leave now
-            os.write(2, f"{signal.Signals(signum).name} again: exiting without cleanup\n".encode())
+            first = self.signalled
+            after = f"{name} again {now - first:.2f} s after {self.reason}" if first else \
+                f"{name} after {self.reason}"
+            if (first and now - first < REPEAT_WINDOW) or parent_gone(self.parent):
+                os.write(2, f"{after}: the same request, the cleanup goes on\n".encode())
+                return
+            os.write(2, f"{after}: exiting without cleanup\n".encode())  # the cleanup hangs: leave now
             os._exit(128 + signum)
-        self.since = time.monotonic()
-        self.reason = signal.Signals(signum).name
+        self.since = self.signalled = now
+        self.reason = name
         self.requested = True
         if self.starting:  # in the node's constructor (solving, compiling): leave it (startup.interrupt)
             startup.interrupt(self.reason)

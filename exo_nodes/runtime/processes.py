@@ -12,6 +12,12 @@ A node prints every thread's stack on SIGUSR1 (``exo_nodes.runtime.lifecycle``),
 sends it before SIGKILL reports where a hung process was. A node answers SIGINT/SIGTERM from the moment its
 package is imported (``exo_nodes.runtime.startup``), ~0.1 s after it was started: :func:`stop` sends a
 child younger than :data:`SETTLE` s its first signal once it catches SIGTERM (or at that age).
+
+A child started with ``die_with_parent`` gets SIGTERM when this process dies, and from a multithreaded
+parent more than once: the kernel sends the parent-death signal each time the dying parent hands its
+children on, from its main thread to another of its threads and so on (seen after ``kill -9`` of ``exo
+launch``: three SIGTERMs within 50 ms). A node takes a repeated stop signal within :data:`REPEAT_WINDOW`
+s, or one once :func:`parent_gone`, as the same request (``exo_nodes.runtime.lifecycle``).
 """
 
 from __future__ import annotations
@@ -27,6 +33,7 @@ from pathlib import Path
 
 _PR_SET_PDEATHSIG = 1
 SETTLE = 1.0  # s: the age below which a child not yet catching SIGTERM gets its first signal later
+REPEAT_WINDOW = 1.0  # s: a stop signal this soon after the first one is the same request (not a user's)
 
 
 @dataclass
@@ -91,6 +98,20 @@ class StopReport:
         tail = "\n".join(self.stderr.strip().splitlines()[-60:])
         return (f"{self.name}: {sent}; exit status {self.returncode} after {self.elapsed:.2f} s"
                 + (f"\n--- stderr (last lines) ---\n{tail}" if tail else ""))
+
+
+def parent_gone(pid: int) -> bool:
+    """True if process ``pid`` (this process's parent when it started) has died or is dying: this process
+    has another parent now, or ``pid`` is gone, or it is a zombie (its main thread has exited, the state a
+    killed multithreaded process is in while its other threads die). Reads ``/proc``."""
+    if os.getppid() != pid:
+        return True
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as f:
+            state = f.read().rpartition(b")")[2].split()[:1]
+    except OSError:
+        return True
+    return state in ([b"Z"], [b"X"], [])
 
 
 def _die_with_parent() -> None:
