@@ -53,6 +53,7 @@ VERBS = (
     Verb("campaign", "campaign", "policies x sensors x brakes over seeded randomised walks (no ROS)"),
     Verb("scenario", "scenario", "run brake scenarios against the live brake_logic node over DDS"),
     Verb("replay", "replay", "play a bag into the ROS graph (ros2 bag play's options)"),
+    Verb("record", "record", "record topics of the ROS graph into a bag (ros2 bag record's options)"),
     Verb("bag", "bag", "inspect and repair bags (exo bag info|recover BAG)"),
     Verb("warmup", "warmup", "compile every Numba kernel into the cache (make venv runs it)"),
 )

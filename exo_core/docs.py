@@ -166,11 +166,18 @@ def _driver_parameters() -> str:
     return parameter_table_markdown(DriverConfig)
 
 
+def _recorder_parameters() -> str:
+    from exo_core.bag.record_args import RecordConfig
+
+    return parameter_table_markdown(RecordConfig)
+
+
 #: msgs_doc file -> generated block name -> what it holds.
 GENERATED: dict[str, dict[str, Callable[[], str]]] = {
     "brake_logic.md": {"parameters": _brake_parameters, "policy": _policy_parameters,
                        "heartbeat": _heartbeat_parameters,
                        "driver": _driver_parameters},
+    "recorder.md": {"parameters": _recorder_parameters},
 }
 
 

@@ -128,9 +128,14 @@ class _McapFile:
     """One MCAP file being written: chunking, indexes, summary. Not thread-safe by itself."""
 
     def __init__(self, path: Path, *, chunk_size: int, fsync: bool, library: str,
-                 chunk_crc: bool = True) -> None:
+                 chunk_crc: bool = True, zstd_level: int | None = None) -> None:
         self.path = path
         self._chunk_crc = chunk_crc
+        self._zstd = None
+        if zstd_level is not None:
+            import zstandard
+
+            self._zstd = zstandard.ZstdCompressor(level=zstd_level)
         self.stats = _FileStats(path.name)
         self._fsync = fsync
         self._chunk_size = chunk_size
@@ -198,7 +203,8 @@ class _McapFile:
         if self._chunk_n == 0:
             return
         data = self._chunk.end()
-        chunk = Chunk(compression="", data=data, message_start_time=self._chunk_start,
+        stored, compression = (data, "") if self._zstd is None else (self._zstd.compress(data), "zstd")
+        chunk = Chunk(compression=compression, data=stored, message_start_time=self._chunk_start,
                       message_end_time=self._chunk_end,
                       uncompressed_crc=zlib.crc32(data) if self._chunk_crc else 0,
                       uncompressed_size=len(data))
@@ -213,7 +219,7 @@ class _McapFile:
             message_start_time=self._chunk_start, message_end_time=self._chunk_end,
             chunk_start_offset=self.offset, chunk_length=chunk_len,
             message_index_offsets=index_offsets, message_index_length=rb.count - chunk_len,
-            compression="", compressed_size=len(data), uncompressed_size=len(data)))
+            compression=compression, compressed_size=len(stored), uncompressed_size=len(data)))
         self._chunk_msgs = {}
         self._chunk_n = 0
         self._emit(rb.end(), sync=True)
@@ -307,7 +313,10 @@ class BagWriter:
     has grown past it (checked after each chunk). ``background_flush`` runs a daemon thread
     that closes chunks older than ``flush_period`` even when no message arrives.
     ``chunk_crc=False`` writes chunk CRCs as 0 (rosbag2's default; CRCs make damage
-    detectable, so they are on by default). Only ``storage_id='mcap'`` is supported. Thread-safe.
+    detectable, so they are on by default). ``max_duration`` (ns of log time, 0 = never) starts a new
+    file before a message that lies that far past the file's first. ``zstd_level``: compress each chunk
+    with zstd at this level (as rosbag2's MCAP plugin does with its ``zstd_fast``/``zstd_small`` presets;
+    None: uncompressed chunks). Only ``storage_id='mcap'`` is supported. Thread-safe.
     """
 
     def __init__(
@@ -324,6 +333,8 @@ class BagWriter:
         ros_distro: str = ROS_DISTRO,
         library: str | None = None,
         chunk_crc: bool = True,
+        max_duration: int = 0,
+        zstd_level: int | None = None,
     ) -> None:
         if storage_id != "mcap":
             raise BagWriteError(f"storage_id {storage_id!r} is not supported (only 'mcap')")
@@ -333,6 +344,10 @@ class BagWriter:
             raise BagWriteError(f"flush_period {flush_period!r} is not in [0.001, 3600] s")
         if not isinstance(max_file_size, int) or max_file_size < 0:
             raise BagWriteError(f"max_file_size {max_file_size!r} is not a non-negative integer (bytes)")
+        if not isinstance(max_duration, int) or max_duration < 0:
+            raise BagWriteError(f"max_duration {max_duration!r} is not a non-negative integer (ns)")
+        if zstd_level is not None and (not isinstance(zstd_level, int) or not -7 <= zstd_level <= 22):
+            raise BagWriteError(f"zstd_level {zstd_level!r} is not an integer in [-7, 22]")
         for k, v in (custom_data or {}).items():
             if not isinstance(k, str) or not isinstance(v, str):
                 raise BagWriteError(f"custom_data entry {k!r}: {v!r} is not str: str")
@@ -353,6 +368,8 @@ class BagWriter:
         self._custom_data = dict(custom_data or {})
         self._ros_distro = ros_distro
         self._chunk_crc = chunk_crc
+        self._max_duration = max_duration
+        self._zstd_level = zstd_level
         self._lock = threading.RLock()
         self._topics: dict[str, _TopicState] = {}
         self._channel_of: dict[str, int] = {}
@@ -372,7 +389,8 @@ class BagWriter:
     def _open_file(self) -> None:
         idx = len(self._done_files)
         f = _McapFile(self.path / f"{self.path.name}_{idx}.mcap", chunk_size=self._chunk_size,
-                      fsync=self._fsync, library=self._library, chunk_crc=self._chunk_crc)
+                      fsync=self._fsync, library=self._library, chunk_crc=self._chunk_crc,
+                      zstd_level=self._zstd_level)
         self._file = f
         for i, t in enumerate(self._topics.values(), start=1):
             self._register(f, i, t)
@@ -498,8 +516,12 @@ class BagWriter:
                     raise BagWriteError(f"{label} {v!r} for {topic} is not an integer in [0, 2**63) ns")
             if not 0 <= sequence < 2**32:
                 raise BagWriteError(f"sequence {sequence!r} is not in [0, 2**32)")
-            chunks_before = f.chunk_count
             try:
+                if self._max_duration and f.stats.count and log_time_ns - f.stats.start >= self._max_duration:
+                    self._finish_file()  # split by duration: this message starts the next file
+                    self._open_file()
+                    f = self._check_open()
+                chunks_before = f.chunk_count
                 f.add_message(cid, log_time_ns, pub, bytes(data), sequence)
                 if f.pending and time.monotonic() - f.chunk_opened >= self._flush_period:
                     f.flush_chunk()

@@ -22,9 +22,7 @@ import traceback
 from functools import partial
 from typing import Any
 
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import InvalidParameterTypeException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -37,10 +35,10 @@ from exo_core.bag.msgdefs import message_definition, split_type_name, wheel_for_
 from exo_core.bag.names import parse_remaps
 from exo_core.bag.qos import load_qos_overrides
 from exo_core.bag.reader import open_bag
-from exo_core.common.errors import ExoError, ParameterError
+from exo_core.common.errors import ExoError
 from exo_nodes.interfaces.qos import to_rclpy
 from exo_nodes.runtime.lifecycle import run_node
-from exo_nodes.runtime.parameters import config_from_node, declare_config
+from exo_nodes.runtime.parameters import config_from_node, declare_config, string_array
 
 RUNTIME = ("rate",)  # the one parameter that changes a playback under way; the others are read at start-up
 
@@ -76,7 +74,7 @@ class Replay(Node):
         super().__init__("replay")
         declare_config(self, pb.ReplayConfig, validator=pb.validate_replay_config, runtime=RUNTIME)
         cfg = self.cfg = config_from_node(self, pb.ReplayConfig, validator=pb.validate_replay_config)
-        arrays = {name: self.string_array(name, doc) for name, doc in ARRAYS.items()}
+        arrays = {name: string_array(self, name, doc) for name, doc in ARRAYS.items()}
         self.player: pb.Player | None = None
         self.failure, self.status = "", 2  # what ended playback early, and the exit status for it
         if not cfg.bag:
@@ -127,20 +125,6 @@ class Replay(Node):
         self.finished = self.create_guard_condition(self.on_finished)
         self.thread = threading.Thread(target=self.play, name="replay", daemon=True)
         self.thread.start()
-
-    def string_array(self, name: str, doc: str) -> list[str]:
-        """A read-only string-array parameter, ``[]`` when not given (every parameter has a value, so
-        ``ros2 param dump`` writes it; a file's ``name: []`` reaches rclpy as unset and is ``[]`` too)."""
-        kind = Parameter.Type.STRING_ARRAY
-        d = ParameterDescriptor(description=doc, type=kind.value)
-        try:
-            self.declare_parameter(name, kind, d)
-        except InvalidParameterTypeException:
-            raise ParameterError(f"{name} must be a list of strings, e.g. {name}:=\"['/a']\".") from None
-        if self.get_parameter_or(name).type_ is Parameter.Type.NOT_SET:
-            self.set_parameters([Parameter(name, kind, [])])
-        self.set_descriptor(name, ParameterDescriptor(description=doc, type=kind.value, read_only=True))
-        return list(self.get_parameter(name).value)
 
     def publish(self, item: pb.Item) -> None:
         self.pubs[item.topic].publish(item.data)

@@ -269,3 +269,19 @@ def on_set_parameters(node: Node, config_cls: type, prefix: str = "", validator:
         return SetParametersResult(successful=True)
 
     return callback
+
+
+def string_array(node: Node, name: str, doc: str) -> list[str]:
+    """Declare a read-only string-array parameter and return its value, ``[]`` when not given (every
+    parameter has a value, so ``ros2 param dump`` writes it; a file's ``name: []`` reaches rclpy as unset and
+    is ``[]`` too). ParameterError (one sentence) for a value of another type."""
+    kind = Parameter.Type.STRING_ARRAY
+    d = ParameterDescriptor(description=doc, type=kind.value)
+    try:
+        node.declare_parameter(name, kind, d)
+    except InvalidParameterTypeException:
+        raise ParameterError(f"{name} must be a list of strings, e.g. {name}:=\"['/a']\".") from None
+    if node.get_parameter_or(name).type_ is Parameter.Type.NOT_SET:
+        node.set_parameters([Parameter(name, kind, [])])
+    node.set_descriptor(name, ParameterDescriptor(description=doc, type=kind.value, read_only=True))
+    return list(node.get_parameter(name).value)

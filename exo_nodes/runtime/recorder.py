@@ -18,7 +18,8 @@ The energy monitor owns one (parameter ``bag``). What it does:
   at once with the node's own QoS (made :data:`DEPTH` deep), and each message is handed, deserialized,
   to the node's callback: one subscription per topic, one copy on the wire.
 * **times**: log time = the middleware's receive time, publish time = the source timestamp (both wall
-  clock ns, as ``ros2 bag record`` without ``--use-sim-time``); the sequence is the publication's sequence
+  clock ns, as ``ros2 bag record`` without ``--use-sim-time``; with ``sim_time`` the log time is the
+  node's clock, ``/clock``, when the message is taken); the sequence is the publication's sequence
   number. Simulated time is in the messages' headers and on ``/clock``, which is recorded like any topic.
   With ``message_info=False`` (for a node on the EventsExecutor, whose subscriptions cannot take the
   message info in rclpy 7.1.6: see ``exo_nodes.runtime.lifecycle``) log time and publish time are the wall
@@ -28,6 +29,10 @@ The energy monitor owns one (parameter ``bag``). What it does:
   also from its background thread) bound what a SIGKILL loses; :meth:`close` (SIGINT/SIGTERM, via the
   node's ``on_exit``) writes the last chunk, the summary and ``metadata.yaml``.
 
+* **selection** (the recorder node, ``exo record``): ``allows(topic)`` says which topics are recorded (all
+  when None), ``overrides`` gives a topic's subscription QoS instead of the adapted one, and the writer's
+  options (``max_file_size``, ``max_duration``, ``zstd_level``) pass through to ``BagWriter``.
+
 A topic whose type is not installed here, or that has several types, is not recorded; it is reported in
 :attr:`Recorder.skipped` (and on the node's ``/diagnostics``).
 """
@@ -36,7 +41,7 @@ from __future__ import annotations
 
 import importlib
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -90,11 +95,16 @@ class Recorder:
 
     def __init__(self, node: Node, path: str | Path, *, chunk_size: int = 4096, flush_period: float = 0.5,
                  discovery_period: float = 0.25, taps: dict[str, Tap] | None = None,
-                 message_info: bool = True) -> None:
+                 message_info: bool = True, allows: Callable[[str], bool] | None = None,
+                 overrides: Mapping[str, PublisherQos] | None = None, sim_time: bool = False,
+                 **writer: Any) -> None:
         self.node = node
         self.message_info = message_info
+        self.allows = allows
+        self.overrides = dict(overrides or {})
+        self.sim_time = sim_time
         self.writer = BagWriter(path, chunk_size=chunk_size, flush_period=flush_period,
-                                library="exo_nodes.runtime.recorder (exo_core.bag)")
+                                library="exo_nodes.runtime.recorder (exo_core.bag)", **writer)
         self.topics: dict[str, _Topic] = {}
         self.skipped: dict[str, str] = {}  # topic -> why it is not recorded
         self.errors = 0  # messages the writer refused (logged once)
@@ -115,17 +125,17 @@ class Recorder:
         if self.closed:
             return
         for name, types in self.node.get_topic_names_and_types():
-            if name in self.skipped:
+            if name in self.skipped or (self.allows is not None and not self.allows(name)):
                 continue
             offered = [recorded(i.qos_profile) for i in self.node.get_publishers_info_by_topic(name)]
             if not offered:
                 continue  # no publisher yet: nothing to match
-            required = recording_qos(offered, DEPTH)
+            required = self.overrides.get(name) or recording_qos(offered, DEPTH)
             topic = self.topics.get(name)
             if topic is not None:
                 if not topic.declared:
                     self._declare(topic, offered)
-                if topic.offer is not None and weaker(required, topic.offer):
+                if topic.offer is not None and name not in self.overrides and weaker(required, topic.offer):
                     self.node.destroy_subscription(topic.subscription)
                     topic.offer, topic.qos = required, to_rclpy(required)
                     topic.subscription = self._raw_subscription(name, topic.msg_type, topic.qos)
@@ -183,7 +193,8 @@ class Recorder:
             if not topic.declared:
                 infos = self.node.get_publishers_info_by_topic(name)
                 self._declare(topic, [recorded(i.qos_profile) for i in infos])
-            recv = int(info.get("received_timestamp") or time.time_ns())
+            recv = (self.node.get_clock().now().nanoseconds if self.sim_time else
+                    int(info.get("received_timestamp") or time.time_ns()))
             src = int(info.get("source_timestamp") or recv)
             seq = int(info.get("publication_sequence_number") or 0) % 2**32
             try:

@@ -15,7 +15,8 @@ and ``if __name__ == "__main__": sys.exit(main())``):
 3. add ``"exo_nodes/launchers/<name>"`` to ``"lib/exo_nodes"`` in ``[tool.setuptools.data-files]``.
 
 The executables planned by the issues are ``brake_logic``, ``brake_driver``, ``planner``, ``plant``,
-``energy_monitor`` and ``replay`` (:data:`PLANNED`); each joins :data:`NODES` when its module lands.
+``energy_monitor``, ``replay`` and ``recorder`` (issue 16; :data:`PLANNED`); each joins :data:`NODES`
+when its module lands.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from dataclasses import dataclass
 
 PACKAGE = "exo_nodes"  # the ament package name (package.xml, resource/exo_nodes)
 
-PLANNED = ("brake_logic", "brake_driver", "planner", "plant", "energy_monitor", "replay")
+PLANNED = ("brake_logic", "brake_driver", "planner", "plant", "energy_monitor", "replay", "recorder")
 
 
 @dataclass(frozen=True)
@@ -59,6 +60,7 @@ NODES: tuple[NodeEntry, ...] = (
               "obeys the knee brakes"),
     NodeEntry("replay", "nodes.replay", "publishes a bag's messages with their recorded timing and QoS "
               "(as ros2 bag play)"),
+    NodeEntry("recorder", "nodes.recorder", "records topics into a rosbag2 MCAP bag (as ros2 bag record)"),
 )
 
 

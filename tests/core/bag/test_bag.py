@@ -770,3 +770,30 @@ def test_killed_split_bag(tmp_path: Path) -> None:
     assert [m.log_time_ns for m in open_bag(path)] == tolerant
     with RosbagsReader(path) as r:
         assert [t for _, t, _ in r.messages()] == tolerant
+
+
+def test_zstd_chunks_and_a_split_by_duration_read_everywhere(tmp_path: Path) -> None:
+    """``zstd_level`` writes zstd chunks (as rosbag2's zstd_fast preset), ``max_duration`` starts a new file
+    before a message that far after the file's first: the bag reads strictly, with rosbags and with the
+    mcap library (CRCs checked), every message once, in order."""
+    path = tmp_path / "z"
+    with BagWriter(path, chunk_size=512, zstd_level=1, max_duration=10**9) as w:
+        w.add_topic("/a", "std_msgs/msg/String")
+        for i in range(300):
+            w.write("/a", serialize("std_msgs/msg/String", {"data": f"message {i} " * 4}), T0 + i * 10**7)
+        files = w.files
+    assert len(files) == 3  # 3 s of log time, a file per second
+    for f in files:
+        with open(f, "rb") as fh:
+            reader = make_reader(fh, validate_crcs=True)
+            summary = reader.get_summary()
+            assert summary is not None and {c.compression for c in summary.chunk_indexes} == {"zstd"}
+            times = [m.log_time for _, _, m in reader.iter_messages()]
+            assert times[-1] - times[0] < 10**9 and len(times) == 100
+    assert [m.log_time_ns for m in open_bag(path)] == [T0 + i * 10**7 for i in range(300)]
+    with RosbagsReader(path) as rb:
+        assert rb.message_count == 300
+        assert sum(1 for _ in rb.messages()) == 300
+    with pytest.raises(BagWriteError, match="zstd_level 30 is not an integer in"):
+        BagWriter(tmp_path / "bad", zstd_level=30)
+

@@ -1,9 +1,10 @@
 """msgs_doc against the running nodes: topics and types of every publication and subscription, and
 every documented parameter's default, introspected from a live node over DDS (issue 5).
 
-Covers the planner, the plant and the energy monitor (the brake logic and the replay node have their
-own, deeper checks: test_brake_logic_doc.py, test_replay_doc.py). A doc row is ``| `topic` | `type` |``
-under "## Publications" / "## Subscriptions"; the parameter table is the generated one.
+Covers the planner, the plant, the energy monitor and the recorder (the brake logic and the replay node
+have their own, deeper checks: test_brake_logic_doc.py, test_replay_doc.py). A doc row is
+``| `topic` | `type` |`` under "## Publications" / "## Subscriptions"; the parameter table is the
+generated one.
 """
 
 from __future__ import annotations
@@ -70,7 +71,7 @@ def matches(kind: str, doc: str, value) -> bool:  # noqa: ANN001 - a ParameterVa
     return value.type == ParameterType.PARAMETER_STRING and value.string_value == doc
 
 
-@pytest.mark.parametrize("node", ["planner", "plant", "energy_monitor"])
+@pytest.mark.parametrize("node", ["planner", "plant", "energy_monitor", "recorder"])
 def test_live_node_matches_its_contract_document(ros, processes: Processes, node: str) -> None:
     proc = processes.node(node, *ARGS.get(node, ()))
     if node in READY:
@@ -78,7 +79,7 @@ def test_live_node_matches_its_contract_document(ros, processes: Processes, node
     probe = ros.node(f"{node}_contract_probe")
     want_pub = documented_topics(node, "publications")
     want_sub = documented_topics(node, "subscriptions")
-    assert want_pub, f"msgs_doc/{node}.md lists no publications"
+    assert want_pub or node == "recorder", f"msgs_doc/{node}.md lists no publications"  # (it has none)
 
     def live(kind: str) -> set[tuple[str, str]]:
         get = (probe.get_publisher_names_and_types_by_node if kind == "pub"
