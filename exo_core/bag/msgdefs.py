@@ -3,7 +3,9 @@
 ``message_definition("sensor_msgs/msg/JointState")`` returns the ``ros2msg`` schema text that
 rosbag2 (``rosbag2_cpp::LocalMessageDefinitionSource::get_full_text``, Jazzy) writes for that
 type, and its RIHS01 type hash. The text is built from the ``.msg`` files installed under
-``<prefix>/share/<pkg>/msg/`` exactly as rosbag2 builds it:
+``<prefix>/share/<pkg>/msg/`` exactly as rosbag2 builds it (a service event type ``pkg/srv/Name_Event``,
+what rosbag2 Jazzy records for a service, from the service's ``share/<pkg>/srv/Name.srv``: see
+:mod:`exo_core.bag.services`):
 
 * the root type's ``.msg`` text, verbatim (comments and all), then
 * for each dependency not seen before: ``"\\n"`` + 80 ``=`` + ``"\\nMSG: "`` + the dependency's
@@ -156,10 +158,16 @@ def _find_package(package: str, type_name: str, prefixes: tuple[str, ...]) -> Pa
     raise MissingMessagePackageError(package, type_name, prefixes)
 
 
+def _event_service(namespace: str, name: str) -> str | None:
+    """The service ``Name`` of a service event type ``pkg/srv/Name_Event`` (None for another type)."""
+    return name[:-len("_Event")] if namespace == "srv" and name.endswith("_Event") else None
+
+
 def _read_msg(type_name: str, prefixes: tuple[str, ...]) -> tuple[str, str, Path]:
     package, namespace, name = split_type_name(type_name)
     share = _find_package(package, type_name, prefixes)
-    path = share / namespace / f"{name}.msg"
+    service = _event_service(namespace, name)  # a service event's schema is its service's .srv text
+    path = share / namespace / (f"{service}.srv" if service else f"{name}.msg")
     try:
         raw = path.read_bytes()
     except FileNotFoundError:
@@ -179,7 +187,7 @@ def _read_msg(type_name: str, prefixes: tuple[str, ...]) -> tuple[str, str, Path
 def _type_hash(type_name: str, prefixes: tuple[str, ...]) -> str:
     package, namespace, name = split_type_name(type_name)
     share = _find_package(package, type_name, prefixes)
-    path = share / namespace / f"{name}.json"
+    path = share / namespace / f"{_event_service(namespace, name) or name}.json"
     if not path.exists():
         return ""
     full = f"{package}/{namespace}/{name}"

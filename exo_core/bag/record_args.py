@@ -8,9 +8,10 @@ One definition for ``exo record [TOPIC ...] [options]`` (:mod:`exo_cli.commands.
     add_record_arguments(p)
     argv = record_argv(p.parse_args(["-a", "-o", "out/walk"]))  # ["recorder", "--ros-args", "-p", ...]
 
-The names and meanings are ``ros2 bag record``'s (Jazzy): positional topics, ``-a/--all`` (every topic;
-hidden ones only with ``--include-hidden-topics``), ``-e/--regex``, ``--exclude-regex``,
-``--exclude-topics``, ``-o/--output``, ``-b/--max-bag-size`` (bytes), ``-d/--max-bag-duration`` (s),
+The names and meanings are ``ros2 bag record``'s (Jazzy): positional topics, ``-a/--all`` (every topic and
+service; hidden topics only with ``--include-hidden-topics``), ``--all-topics``, ``--all-services``,
+``-e/--regex``, ``--exclude-regex``, ``--exclude-topics``, ``-o/--output``, ``-b/--max-bag-size`` (bytes),
+``-d/--max-bag-duration`` (s),
 ``--storage-preset-profile`` (``zstd_fast``/``zstd_small``: zstd chunks, as rosbag2's MCAP plugin writes
 them), ``--qos-profile-overrides-path``, ``--use-sim-time``, ``-p/--polling-interval`` (ms). Every problem
 is one :class:`~exo_core.bag.errors.BagWriteError` sentence naming the option (argparse's own for a
@@ -28,6 +29,7 @@ from typing import Any
 
 from exo_core.bag.errors import BagWriteError
 from exo_core.bag.names import expand_topic
+from exo_core.bag.services import SUFFIX
 from exo_core.common.config import check, param
 from exo_core.common.errors import ExoError
 
@@ -52,6 +54,8 @@ class RecordConfig:
                             "rosbag2_YYYY_MM_DD-HH_MM_SS in the working directory")
     all_topics: bool = param(False, "record every topic with a publisher (hidden ones only with "
                                     "include_hidden_topics)")
+    all_services: bool = param(False, "record every service's events (its <service>/_service_event topic, "
+                                      "published when the service has introspection on)")
     topics_regex: str = param("", "also record topics fully matching this regular expression; empty: none")
     exclude_regex: str = param("", "never record topics fully matching this regular expression; empty: none")
     include_hidden_topics: bool = param(False, "with all_topics or topics_regex: also hidden topics (a name "
@@ -82,7 +86,8 @@ def _hidden(name: str) -> bool:
 class Selection:
     """Which topics are recorded (rosbag2's record rules): the ``topics`` named, those fully matching
     ``regex``, or every one with ``all_topics``; never an excluded one; a hidden topic only when named or
-    with ``include_hidden``."""
+    with ``include_hidden``; the services' event topics (``<service>/_service_event``) with
+    ``all_services``."""
 
     topics: tuple[str, ...] = ()
     exclude_topics: tuple[str, ...] = ()
@@ -90,6 +95,7 @@ class Selection:
     exclude_regex: str = ""
     all_topics: bool = False
     include_hidden: bool = False
+    all_services: bool = False
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "topics", tuple(expand_topic(t) for t in self.topics))
@@ -105,7 +111,7 @@ class Selection:
     @property
     def empty(self) -> bool:
         """True when nothing is selected (no topics, no regex, not all)."""
-        return not (self.topics or self.regex or self.all_topics)
+        return not (self.topics or self.regex or self.all_topics or self.all_services)
 
     def allows(self, topic: str) -> bool:
         """True if ``topic`` is recorded."""
@@ -113,6 +119,8 @@ class Selection:
             return False
         if topic in self.topics:
             return True
+        if topic.endswith(SUFFIX):  # a service's events: a hidden topic, recorded as a service
+            return self.all_services
         if _hidden(topic) and not self.include_hidden:
             return False
         return self.all_topics or (bool(self.regex) and re.fullmatch(self.regex, topic) is not None)
@@ -126,8 +134,12 @@ def default_output(now: float | None = None) -> str:
 def add_record_arguments(p: argparse.ArgumentParser) -> None:
     """``ros2 bag record``'s options on ``p`` (the subset this recorder has; same names and meanings)."""
     p.add_argument("topics", nargs="*", default=[], metavar="TOPIC", help="topics to record")
-    p.add_argument("-a", "--all", "--all-topics", dest="all_topics", action="store_true",
-                   help="record every topic (hidden ones only with --include-hidden-topics)")
+    p.add_argument("-a", "--all", dest="all", action="store_true",
+                   help="record every topic and every service (hidden topics only with "
+                        "--include-hidden-topics)")
+    p.add_argument("--all-topics", action="store_true", help="record every topic")
+    p.add_argument("--all-services", action="store_true",
+                   help="record every service's events (services with introspection on)")
     p.add_argument("-e", "--regex", default="", metavar="REGEX",
                    help="also record topics fully matching REGEX")
     p.add_argument("--exclude-regex", "-x", "--exclude", dest="exclude_regex", default="", metavar="REGEX",
@@ -158,7 +170,8 @@ def record_config(args: argparse.Namespace) -> RecordConfig:
     ms = args.polling_interval
     if not 10.0 <= ms <= 60000.0:
         raise BagWriteError(f"-p/--polling-interval must be in [10, 60000] ms, got {ms:g}.")
-    cfg = RecordConfig(output=args.output, all_topics=args.all_topics, topics_regex=args.regex,
+    cfg = RecordConfig(output=args.output, all_topics=args.all_topics or args.all,
+                       all_services=args.all_services or args.all, topics_regex=args.regex,
                        exclude_regex=args.exclude_regex, include_hidden_topics=args.include_hidden_topics,
                        max_bag_size=args.max_bag_size, max_bag_duration=args.max_bag_duration,
                        storage_preset_profile=Preset(args.storage_preset_profile),
@@ -173,8 +186,9 @@ def record_config(args: argparse.Namespace) -> RecordConfig:
             text = text.replace(name, option) if text.startswith(name) else text
         raise BagWriteError(text) from None
     if Selection(tuple(args.topics), tuple(args.exclude_topics), cfg.topics_regex, cfg.exclude_regex,
-                 cfg.all_topics, cfg.include_hidden_topics).empty:
-        raise BagWriteError("nothing to record: name topics, or give -e/--regex or -a/--all.")
+                 cfg.all_topics, cfg.include_hidden_topics, cfg.all_services).empty:
+        raise BagWriteError("nothing to record: name topics, or give -e/--regex, -a/--all, --all-topics or "
+                            "--all-services.")
     if cfg.qos_profile_overrides_path:
         from exo_core.bag.qos import load_qos_overrides
 

@@ -30,7 +30,7 @@ class RecorderNode(Node):
         cfg = self.cfg = config_from_node(self, RecordConfig)
         arrays = {name: string_array(self, name, doc) for name, doc in ARRAYS.items()}
         selection = Selection(tuple(arrays["topics"]), tuple(arrays["exclude_topics"]), cfg.topics_regex,
-                              cfg.exclude_regex, cfg.all_topics, cfg.include_hidden_topics)
+                              cfg.exclude_regex, cfg.all_topics, cfg.include_hidden_topics, cfg.all_services)
         self.recorder: Recorder | None = None
         if selection.empty:
             self.get_logger().warning("nothing to record (-p all_topics:=true, -p topics:=\"['/a']\" or "

@@ -72,8 +72,11 @@ class Tap:
 
 
 def message_class(type_name: str) -> Any:
-    """The Python class of ``pkg/msg/Type`` (ImportError/AttributeError if it is not installed)."""
-    pkg, _, name = type_name.split("/")
+    """The Python class of ``pkg/msg/Type``, or of a service event ``pkg/srv/Name_Event`` (the ``Event`` of
+    the service class); ImportError/AttributeError if it is not installed."""
+    pkg, ns, name = type_name.split("/")
+    if ns == "srv" and name.endswith("_Event"):
+        return getattr(importlib.import_module(f"{pkg}.srv"), name[:-len("_Event")]).Event
     return getattr(importlib.import_module(f"{pkg}.msg"), name)
 
 

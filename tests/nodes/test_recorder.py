@@ -131,3 +131,38 @@ def _time(ns: int):  # noqa: ANN202
     from builtin_interfaces.msg import Time
 
     return Time(sec=ns // 10**9, nanosec=ns % 10**9)
+
+
+def test_service_events_are_recorded_and_shown_as_services(ros, processes: Processes, tmp_path: Path,
+                                                           monkeypatch: pytest.MonkeyPatch) -> None:
+    """A service with introspection on (its events on /toggle/_service_event): --all-services records them
+    as rosbag2 Jazzy does, and the bag counts each call's request and response."""
+    from rclpy.qos import qos_profile_system_default
+    from rclpy.service_introspection import ServiceIntrospectionState
+    from std_srvs.srv import SetBool
+
+    out = tmp_path / "svc"
+    node = ros.node("server")
+    srv = node.create_service(SetBool, "/toggle", lambda req, res: SetBool.Response(success=req.data))
+    srv.configure_introspection(node.get_clock(), qos_profile_system_default,
+                                ServiceIntrospectionState.CONTENTS)
+    proc = recorder(processes, monkeypatch, "--all-services", "-o", str(out))
+    client = ros.node("client").create_client(SetBool, "/toggle")
+    assert client.wait_for_service(timeout_sec=30.0)
+    wait_for(lambda: node.count_subscribers("/toggle/_service_event") >= 1, 30.0,
+             "the recorder's subscription")
+    for i in range(3):
+        future = client.call_async(SetBool.Request(data=bool(i % 2)))
+        wait_for(future.done, 30.0, "the service's reply")
+    time.sleep(1.0)
+    assert stop(proc).clean, proc.stderr()
+    bag = open_bag(out)
+    topics = {t.name: t.type for t in bag.info.topics}
+    assert topics == {"/toggle/_service_event": "std_srvs/srv/SetBool_Event"}, topics
+    (service,) = bag.services()
+    assert (service.name, service.type, service.request_count, service.response_count) == \
+        ("/toggle", "std_srvs/srv/SetBool", 3, 3)
+    events = [bag.decode(m) for m in bag]
+    assert [e.info.event_type for e in events] == [1, 2] * 3  # REQUEST_RECEIVED, RESPONSE_SENT
+    assert [e.response[0].success for e in events if e.response] == [False, True, False]
+
