@@ -40,6 +40,8 @@ VERBS = (
     Verb("sweep", "study", "solve the sweeps of §5.2 (both walkers), write sweep.csv/.json"),
     Verb("figures", "study", "write the paper's figures (Figs. 5, 7-12) as PNGs"),
     Verb("claims", "study", "check the paper's claims (runs the sweep and the headline points)"),
+    Verb("readings", "readings",
+         "the paper's ambiguous readings, alone and combined: which give its economy?"),
     Verb("breakeven", "design",
          "payload and exoskeleton mass at which the exoskeleton's economy crosses zero"),
     Verb("optimal-gait", "design",

@@ -223,3 +223,28 @@ def fig_campaign_grid(summary: Sequence[dict[str, Any]], delays: Sequence[float]
                     ha="center", va="center", color="k" if np.isnan(v) else "w", fontsize=8)
         fig.colorbar(im, ax=ax)
     return _save(fig, path)
+
+
+def fig_readings_tornado(effects: Sequence[dict[str, Any]], base: float, path: Path, title: str,
+                         target: float | None = None) -> Path:
+    """A tornado chart: the economy under each choice's other readings alone (``effects`` of
+    :func:`exo_core.studies.readings.effects`) as bars from ours (``base``), largest first; ``target``:
+    a reference line (the paper's figure). Readings without a gait are listed at zero, marked."""
+    plt = _pyplot()
+    rows = sorted(effects, key=lambda e: -abs(e["d_economy"]) if math.isfinite(e["d_economy"]) else 1.0)
+    fig, ax = plt.subplots(figsize=(7.0, 0.45 * len(rows) + 1.2))
+    for i, e in enumerate(reversed(rows)):
+        d = e["d_economy"]
+        if math.isfinite(d):
+            ax.barh(i, 100 * d, left=100 * base, color="tab:red" if d < 0 else "tab:blue")
+        else:
+            ax.text(100 * base, i, "  no gait", va="center", fontsize=8)
+    ax.set_yticks(range(len(rows)), [f"{e['choice']} = {e['level']}" for e in reversed(rows)], fontsize=8)
+    ax.axvline(100 * base, color="k", lw=1, label=f"ours {100 * base:.1f} %")
+    if target is not None:
+        ax.axvline(100 * target, color="tab:green", ls="--", lw=1, label=f"paper {100 * target:.0f} %")
+    ax.set_xlabel("economy (%): one choice changed, the others ours")
+    ax.set_title(title, fontsize=9)
+    ax.legend(fontsize=8, loc="lower right")
+    fig.tight_layout()  # the choices' labels inside the figure
+    return _save(fig, path)

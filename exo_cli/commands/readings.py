@@ -1,0 +1,102 @@
+"""``exo readings``: which reading of the paper gives its ≈ 28 %? Every ambiguous choice, alone and combined.
+
+Solves both walkers at (0.5 m, 0.5 s) and (0.5 m, 0.45 s) for every reading of the choices in
+``exo_core.studies.readings`` (full factorial, 48 readings, on all cores or a Dask cluster), then prints:
+each choice's other readings alone against ours (a tornado with ``--out``), the readings whose economy is
+within 2 points of the paper's 28 % at 0.5 s with their other consequences (the economy at 0.45 s, whether
+the exoskeleton's W_ss stays above the biped's, the swing clearance of §3.3), the closest one, and the
+verdict. ``--out DIR`` writes readings.csv, readings.json and readings_tornado.png. ``--reading
+CHOICE=LEVEL,...`` solves that one reading only.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+from exo_cli.commands.study import ProgressBar, _workers
+from exo_cli.options import add_model_args, model_from_args
+from exo_core.common.config import json_value
+from exo_core.studies import readings as rd
+
+
+def add_parsers(sub: Any) -> None:
+    """Register ``exo readings`` on the ``exo`` subparsers object."""
+    p = sub.add_parser("readings",
+                       help="the paper's ambiguous readings, alone and combined: which give its economy?",
+                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_model_args(p)
+    p.add_argument("--reading", metavar="CHOICE=LEVEL,...", help="solve this reading only (others ours)")
+    p.add_argument("--out", metavar="DIR", help="write readings.csv, readings.json, readings_tornado.png")
+    p.add_argument("--json", action="store_true", help="print the rows as JSON")
+    p.add_argument("--workers", type=int, metavar="N", help="parallel processes (default: CPU count)")
+    p.add_argument("--dask", metavar="ADDR", help="run on this Dask scheduler (tcp://HOST:PORT)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.set_defaults(func=cmd_readings)
+
+
+def _pct(v: float) -> str:
+    return f"{100 * v:5.1f} %" if math.isfinite(v) else "  no gait"
+
+
+def _dip(row: dict[str, Any]) -> str:
+    vals = [row[f"{w}_clearance_min"] for w in ("alone", "exo")]
+    return "/".join(f"{1000 * v:.1f}" if math.isfinite(v) else "-" for v in vals)
+
+
+def cmd_readings(args: argparse.Namespace) -> int:
+    """``exo readings``: 0 (the verdict is printed, reproduced or not); 2 for bad input."""
+    model = model_from_args(args)
+    points = [rd.parse_reading(args.reading)] if args.reading else None
+    bar = None if args.no_progress else ProgressBar("readings")
+    rows = rd.run_readings(model, points=points, workers=_workers(args), dask=args.dask, progress=bar)
+    if args.json:
+        print(json.dumps([{k: json_value(r[k]) for k in rd.COLUMNS} for r in rows]))
+        return 0
+    T = rd.DURATIONS[0]
+    by = {(rd.label(r), r["T"]): r for r in rows}
+    print(f"{len(rows) // len(rd.DURATIONS)} readings x T = {', '.join(f'{t:g}' for t in rd.DURATIONS)} s "
+          f"at L = {rd.STEP_LENGTH:g} m; economy (alone W - exo W) / alone W; the paper: "
+          f"{100 * rd.PAPER_ECONOMY:.0f} % at T = {T:g} s")
+    if points is None:
+        ours, T2 = by[("ours", T)], rd.DURATIONS[1]
+        print(f"\nours: {_pct(ours['economy'])} at {T:g} s, {_pct(by[('ours', T2)]['economy'])} at "
+              f"{T2:g} s; one choice changed, the others ours (at {T:g} s):")
+        for e in rd.effects(rows, T):
+            print(f"  {e['choice']:>14} = {e['level']:<11} {_pct(e['economy'])}  ({e['why']})")
+        hits = rd.near(rows, T)
+        print(f"\nwithin 2 points of {100 * rd.PAPER_ECONOMY:.0f} % at {T:g} s: {len(hits)} of "
+              f"{len(rows) // len(rd.DURATIONS)} readings (clearance alone/exo in mm, > 0: above ground)")
+        for r in hits:
+            other = by.get((rd.label(r), T2), {"economy": math.nan})
+            print(f"  {_pct(r['economy'])} (at {T2:g} s {_pct(other['economy'])}), W_ss exo > alone: "
+                  f"{r['W_ss_exo_above_alone']}, clearance {_dip(r)}: {rd.label(r)}")
+        best = rd.closest(rows, T)
+        clear = [r for r in rows if r["alone_clearance"] and r["exo_clearance"]]
+        verdict = (f"28 % is reached (within 2 points) under {len(hits)} combinations of defensible "
+                   "readings, none of them singled out by the paper; ours gives "
+                   f"{_pct(ours['economy']).strip()}" if hits else
+                   f"not reproduced under any combination; the closest: {rd.label(best)} "
+                   f"({_pct(best['economy']).strip()})")
+        print(f"\nverdict: {verdict}. The §3.3 clearance holds for both walkers in {len(clear)} of "
+              f"{len(rows)} solves.")
+    else:
+        for r in rows:
+            print(f"  T = {r['T']:g} s: economy {_pct(r['economy'])}; alone W {r['alone_W']:.1f} J "
+                  f"(W_ss {r['alone_W_ss']:.1f}), exo W {r['exo_W']:.1f} J (W_ss {r['exo_W_ss']:.1f}); "
+                  f"clearance {_dip(r)} mm{'; ' + r['alone_message'] if r['alone_message'] else ''}")
+    if args.out:
+        csv_path, json_path = rd.write_readings(rows, args.out)
+        written = [csv_path, json_path]
+        if points is None:
+            from exo_core.studies.figures import fig_readings_tornado
+
+            written.append(fig_readings_tornado(
+                rd.effects(rows, T), by[("ours", T)]["economy"], Path(args.out) / "readings_tornado.png",
+                f"economy at ({rd.STEP_LENGTH:g} m, {T:g} s): each ambiguous reading alone",
+                rd.PAPER_ECONOMY))
+        print("wrote " + ", ".join(str(p) for p in written))
+    return 0

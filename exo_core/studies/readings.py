@@ -1,0 +1,270 @@
+"""Which reading of the paper gives its ≈ 28 %? Every ambiguous choice, alone and in combination (issue 17).
+
+Each :class:`Choice` is a question the paper leaves open, with the readings a reader could defend (the
+first is this project's, docs/model.md); a *reading* picks one level of every choice. :func:`run_readings`
+solves both walkers for every reading of the full factorial (2 x 2 x 3 x 2 x 2 = 48) at (0.5 m, 0.5 s) and
+(0.5 m, 0.45 s), one task per (reading, T) on the studies' task backend (all cores, or Dask). Nothing is
+tuned: the levels are the readings, not a fit::
+
+    rows = run_readings(ModelParams())                # one row per (reading, T): economy, W_ss, W_ds, checks
+    effects(rows, 0.5)                                # each choice's other levels alone, against ours
+    near(rows, 0.5, target=0.28, within=0.02)         # the readings whose economy is within 2 points of 28 %
+
+The choices (the levels' reasons are in :data:`CHOICES`):
+
+* ``thigh_inertia``, ``trunk_inertia``: Table 1's "inertia w.r.t. the hip" for the human thigh and trunk,
+  read about the hip (ours: centroidal = I - m s^2) or as centroidal. The human shin and every exoskeleton
+  link have one reading only (about their joint is impossible: m s^2 exceeds the printed value), so they
+  are not choices;
+* ``payload``: the 40 kg point mass on the trunk axis 0.1 m above the hip (ours), at the hip, or 0.2 m up;
+* ``lean``: the -3 deg trunk boundary angle as a forward lean (ours) or, with the opposite sign
+  convention, a backward one (+3 deg in ours);
+* ``foot``: l_f (heel) and L_f (COP end) as printed (0.04, 0.07 m) or swapped.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+from exo_core.common.errors import ExoError
+from exo_core.gait.solver import GaitSpec, SolverOptions, compare
+from exo_core.model.params import ModelParams, PayloadPlacement
+from exo_core.studies.backend import Backend, Task, make_backend, run_tasks
+
+#: The paper's headline: ≈ 28 % less energy with the exoskeleton carrying 40 kg, at (0.5 m, 0.5 s).
+PAPER_ECONOMY = 0.28
+STEP_LENGTH = 0.5
+DURATIONS = (0.5, 0.45)  # s: the paper's headline step and the stick-figure one
+
+
+@dataclass(frozen=True)
+class Choice:
+    """One ambiguous question: its ``name``, its readings (``levels``, ours first) and why each can be
+    defended (``why``, by level)."""
+
+    name: str
+    levels: tuple[str, ...]
+    why: Mapping[str, str]
+
+    @property
+    def default(self) -> str:
+        return self.levels[0]
+
+
+CHOICES: tuple[Choice, ...] = (
+    Choice("thigh_inertia", ("about_hip", "centroidal"), {
+        "about_hip": "Table 1 says 'w.r.t. the hip'; the value exceeds m s^2, so the reading is possible",
+        "centroidal": "Table 1's exoskeleton column and the human shin can only be centroidal; one "
+                      "convention for the whole table"}),
+    Choice("trunk_inertia", ("about_hip", "centroidal"), {
+        "about_hip": "Table 1 says 'w.r.t. the hip'; the value exceeds m s^2, so the reading is possible",
+        "centroidal": "as the thigh: one convention for the whole table"}),
+    Choice("payload", ("trunk_0.1", "hip", "trunk_0.2"), {
+        "trunk_0.1": "Fig. 1b: on the trunk, a distance above the hip (0.1 m, our reading of the sketch)",
+        "hip": "a backpack strapped to the exoskeleton's pelvis frame, as carried loads often are",
+        "trunk_0.2": "Fig. 1b read as a load higher on the back"}),
+    Choice("lean", ("forward", "backward"), {
+        "forward": "q5 = -3 deg with angles counter-clockwise from the upward vertical: a forward lean "
+                   "(§3.1)",
+        "backward": "the same -3 deg with clockwise angles: a backward lean"}),
+    Choice("foot", ("as_printed", "swapped"), {
+        "as_printed": "Fig. 4: l_f = 0.04 m behind the ankle, L_f = 0.07 m ahead (the COP runs heel to toe)",
+        "swapped": "l_f and L_f read the other way round on Fig. 4"}),
+)
+BY_NAME = {c.name: c for c in CHOICES}
+Reading = dict[str, str]
+
+
+def default_reading() -> Reading:
+    """This project's reading (docs/model.md)."""
+    return {c.name: c.default for c in CHOICES}
+
+
+def check_reading(reading: Mapping[str, str]) -> Reading:
+    """``reading`` completed with the defaults; ExoError (one sentence) for an unknown choice or level."""
+    out = default_reading()
+    for name, level in reading.items():
+        if name not in BY_NAME:
+            raise ExoError(f"unknown choice {name!r} (choices: {', '.join(BY_NAME)}).")
+        if level not in BY_NAME[name].levels:
+            levels = ", ".join(BY_NAME[name].levels)
+            raise ExoError(f"choice {name} has no level {level!r} (levels: {levels}).")
+        out[name] = level
+    return out
+
+
+def parse_reading(text: str) -> Reading:
+    """``"payload=hip,lean=backward"`` as a reading (checked)."""
+    pairs = [p.strip() for p in text.split(",") if p.strip()]
+    bad = [p for p in pairs if p.count("=") != 1]
+    if bad:
+        raise ExoError(f"{bad[0]!r} is not CHOICE=LEVEL (e.g. payload=hip).")
+    return check_reading(dict(p.split("=") for p in pairs))
+
+
+def _centroidal(seg: Any) -> Any:
+    """The segment whose 'about the hip' reading gives Table 1's value as its centroidal inertia."""
+    return replace(seg, inertia=seg.inertia + seg.mass * seg.com ** 2)
+
+
+def apply(model: ModelParams, reading: Mapping[str, str], T: float) -> tuple[ModelParams, GaitSpec]:
+    """The model and gait of a reading at (0.5 m, T) (the defaults leave ``model`` as it is)."""
+    r = check_reading(reading)
+    human = model.human
+    if r["thigh_inertia"] == "centroidal":
+        human = replace(human, thigh=_centroidal(human.thigh))
+    if r["trunk_inertia"] == "centroidal":
+        human = replace(human, trunk=_centroidal(human.trunk))
+    payload = model.payload
+    if r["payload"] == "hip":
+        payload = replace(payload, placement=PayloadPlacement.HIP)
+    elif r["payload"] == "trunk_0.2":
+        payload = replace(payload, offset=0.2, placement=PayloadPlacement.TRUNK_AXIS)
+    foot = model.foot
+    if r["foot"] == "swapped":
+        foot = replace(foot, heel=model.foot.cop_end, cop_end=model.foot.heel)
+    spec = GaitSpec(STEP_LENGTH, T)
+    if r["lean"] == "backward":
+        spec = replace(spec, trunk_angle=-spec.trunk_angle)
+    return replace(model, human=human, payload=payload, foot=foot), spec
+
+
+def _check(res: Any, name: str) -> Any:
+    return next((c for c in res.checks if c.name == name), None)
+
+
+def solve_reading(model: ModelParams, reading: Reading, T: float,
+                  options: SolverOptions | None) -> dict[str, Any]:
+    """One row: the reading, T, both walkers' W_ss, W_ds, W (J per step), the economy, and the checks
+    that matter here (the exoskeleton's W_ss above the biped's; each walker's swing clearance)."""
+    m, spec = apply(model, reading, T)
+    c = compare(m, spec, options)
+    row: dict[str, Any] = {**reading, "T": T}
+    for case, res in (("alone", c.alone), ("exo", c.exo)):
+        row[f"{case}_ok"] = bool(res.success)
+        for key in ("W_ss", "W_ds", "W"):
+            row[f"{case}_{key}"] = float(getattr(res, key))
+        clearance = _check(res, "min swing-foot clearance")
+        row[f"{case}_clearance"] = None if clearance is None else bool(clearance.passed)
+        row[f"{case}_clearance_min"] = float("nan") if clearance is None else float(clearance.value)  # m
+        row[f"{case}_message"] = "" if res.success else res.message
+    row["economy"] = float(c.economy)
+    row["W_ss_exo_above_alone"] = bool(row["exo_W_ss"] > row["alone_W_ss"]) if c.alone.success \
+        and c.exo.success else None
+    return row
+
+
+def readings(choices: Sequence[Choice] = CHOICES) -> list[Reading]:
+    """The full factorial of ``choices`` (the others at their defaults), ours first."""
+    names = [c.name for c in choices]
+    return [{**default_reading(), **dict(zip(names, levels, strict=True))}
+            for levels in itertools.product(*(c.levels for c in choices))]
+
+
+def run_readings(model: ModelParams, options: SolverOptions | None = None, *,
+                 points: Iterable[Reading] | None = None, durations: Sequence[float] = DURATIONS,
+                 workers: int | None = None, dask: Any = None, backend: Backend | None = None,
+                 progress: Callable[[int, int], None] | None = None) -> list[dict[str, Any]]:
+    """Every reading of ``points`` (default: the full factorial) at each T of ``durations``; rows in
+    that order. One task per (reading, T)."""
+    todo = list(points) if points is not None else readings()
+    tasks = [Task(f"{i}/{T:g}", solve_reading, (model, check_reading(r), T, options))
+             for i, r in enumerate(todo) for T in durations]
+    results: dict[str, dict[str, Any]] = {}
+
+    def done(task: Task, row: dict[str, Any]) -> list[Task]:
+        results[task.key] = row
+        if progress is not None:
+            progress(len(results), len(tasks))
+        return []
+
+    own = backend is None
+    be = backend or make_backend(workers, dask, max_tasks=len(tasks))
+    try:
+        run_tasks(be, tasks, done)
+    finally:
+        if own:
+            be.close()
+    return [results[t.key] for t in tasks]
+
+
+def _is(row: Mapping[str, Any], reading: Mapping[str, str]) -> bool:
+    return all(row[k] == v for k, v in reading.items())
+
+
+def effects(rows: Sequence[Mapping[str, Any]], T: float) -> list[dict[str, Any]]:
+    """One-at-a-time: each choice's other levels with every other choice at ours, against ours at T
+    (economy and both walkers' W, their differences)."""
+    base = default_reading()
+    at = [r for r in rows if math.isclose(r["T"], T)]
+    ref = next((r for r in at if _is(r, base)), None)
+    if ref is None:
+        raise ExoError(f"no row of this project's reading at T = {T:g} s.")
+    out = []
+    for c in CHOICES:
+        for level in c.levels[1:]:
+            row = next((r for r in at if _is(r, {**base, c.name: level})), None)
+            if row is None:
+                continue
+            out.append({"choice": c.name, "level": level, "economy": row["economy"],
+                        "d_economy": row["economy"] - ref["economy"],
+                        "d_alone_W": row["alone_W"] - ref["alone_W"], "d_exo_W": row["exo_W"] - ref["exo_W"],
+                        "why": c.why[level]})
+    return out
+
+
+def near(rows: Sequence[Mapping[str, Any]], T: float, target: float = PAPER_ECONOMY,
+         within: float = 0.02) -> list[Mapping[str, Any]]:
+    """The rows at T whose economy is within ``within`` of ``target``, closest first."""
+    at = [r for r in rows if math.isclose(r["T"], T) and math.isfinite(r["economy"])]
+    return sorted((r for r in at if abs(r["economy"] - target) <= within),
+                  key=lambda r: abs(r["economy"] - target))
+
+
+def closest(rows: Sequence[Mapping[str, Any]], T: float, target: float = PAPER_ECONOMY) -> Mapping[str, Any]:
+    """The row at T whose economy is closest to ``target``."""
+    at = [r for r in rows if math.isclose(r["T"], T) and math.isfinite(r["economy"])]
+    if not at:
+        raise ExoError(f"no solved reading at T = {T:g} s.")
+    return min(at, key=lambda r: abs(r["economy"] - target))
+
+
+def label(row: Mapping[str, Any]) -> str:
+    """The non-default levels of a row's reading (``ours`` when there are none)."""
+    diff = [f"{c.name}={row[c.name]}" for c in CHOICES if row[c.name] != c.default]
+    return ", ".join(diff) or "ours"
+
+
+COLUMNS = ([c.name for c in CHOICES] + ["T", "economy"]
+           + [f"{w}_{k}" for w in ("alone", "exo") for k in ("ok", "W_ss", "W_ds", "W", "clearance",
+                                                               "clearance_min", "message")]
+           + ["W_ss_exo_above_alone"])
+
+
+def write_readings(rows: Sequence[Mapping[str, Any]], out_dir: str | Path) -> tuple[Path, Path]:
+    """``readings.csv`` and ``readings.json`` in ``out_dir`` (created): one row per (reading, T); NaN as
+    empty (CSV) / null (JSON)."""
+    import csv
+    import json
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+
+    def clean(v: Any) -> Any:
+        return None if isinstance(v, float) and not math.isfinite(v) else v
+
+    with open(out / "readings.csv", "w", newline="", encoding="utf-8") as f:
+        w = csv.DictWriter(f, fieldnames=COLUMNS)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: "" if clean(r[k]) is None else r[k] for k in COLUMNS})
+    doc = {"choices": [{"name": c.name, "levels": list(c.levels), "default": c.default, "why": dict(c.why)}
+                       for c in CHOICES],
+           "paper_economy": PAPER_ECONOMY, "rows": [{k: clean(r[k]) for k in COLUMNS} for r in rows]}
+    (out / "readings.json").write_text(json.dumps(doc, indent=1), encoding="utf-8")
+    return out / "readings.csv", out / "readings.json"
