@@ -30,7 +30,10 @@ def add_parsers(sub: Any) -> None:
                        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     add_model_args(p)
     p.add_argument("--reading", metavar="CHOICE=LEVEL,...", help="solve this reading only (others ours)")
-    p.add_argument("--out", metavar="DIR", help="write readings.csv, readings.json, readings_tornado.png")
+    p.add_argument("--out", metavar="DIR", help="write readings.csv, readings.json, readings_tornado.png; "
+                   "finished solves are kept in DIR/readings.jsonl, so a rerun resumes")
+    p.add_argument("--restart", action="store_true",
+                   help="with --out: discard the solves kept there from other arguments")
     p.add_argument("--json", action="store_true", help="print the rows as JSON")
     p.add_argument("--workers", type=int, metavar="N", help="parallel processes (default: CPU count)")
     p.add_argument("--dask", metavar="ADDR", help="run on this Dask scheduler (tcp://HOST:PORT)")
@@ -52,7 +55,8 @@ def cmd_readings(args: argparse.Namespace) -> int:
     model = model_from_args(args)
     points = [rd.parse_reading(args.reading)] if args.reading else None
     bar = None if args.no_progress else ProgressBar("readings")
-    rows = rd.run_readings(model, points=points, workers=_workers(args), dask=args.dask, progress=bar)
+    rows = rd.run_readings(model, points=points, workers=_workers(args), dask=args.dask, progress=bar,
+                           store_dir=args.out, restart=args.restart)
     if args.json:
         print(json.dumps([{k: json_value(r[k]) for k in rd.COLUMNS} for r in rows]))
         return 0

@@ -166,30 +166,57 @@ def readings(choices: Sequence[Choice] = CHOICES) -> list[Reading]:
             for levels in itertools.product(*(c.levels for c in choices))]
 
 
+STORE_NAME = "readings.jsonl"
+
+
 def run_readings(model: ModelParams, options: SolverOptions | None = None, *,
                  points: Iterable[Reading] | None = None, durations: Sequence[float] = DURATIONS,
                  workers: int | None = None, dask: Any = None, backend: Backend | None = None,
-                 progress: Callable[[int, int], None] | None = None) -> list[dict[str, Any]]:
+                 progress: Callable[[int, int], None] | None = None, store_dir: str | Path | None = None,
+                 restart: bool = False) -> list[dict[str, Any]]:
     """Every reading of ``points`` (default: the full factorial) at each T of ``durations``; rows in
-    that order. One task per (reading, T)."""
-    todo = list(points) if points is not None else readings()
-    tasks = [Task(f"{i}/{T:g}", solve_reading, (model, check_reading(r), T, options))
-             for i, r in enumerate(todo) for T in durations]
+    that order. One task per (reading, T), on ``backend``, else Dask (``dask``), else ``workers`` local
+    processes. With ``store_dir`` each finished task is appended to ``store_dir/readings.jsonl`` and a
+    rerun with the same arguments solves only the missing ones (other arguments: an error unless
+    ``restart``)."""
+    import json
+
+    from exo_core.common.config import to_mapping
+    from exo_core.studies.backend import TaskStore
+
+    todo = [check_reading(r) for r in (points if points is not None else readings())]
+    tasks = [Task(f"{i}/{T:g}", solve_reading, (model, r, T, options)) for i, r in enumerate(todo)
+             for T in durations]
     results: dict[str, dict[str, Any]] = {}
+    store = None
+    if store_dir is not None:
+        fp = {"kind": "exo readings", "format": 1, "readings": todo, "durations": list(durations),
+              "model": to_mapping(model), "options": to_mapping(options or SolverOptions())}
+        store = TaskStore(Path(store_dir) / STORE_NAME, fp, restart)
+        results.update({k: v for k, v in store.done.items() if k in {t.key for t in tasks}})
 
     def done(task: Task, row: dict[str, Any]) -> list[Task]:
+        row = json.loads(json.dumps(row))  # the same plain data as read back from the file
+        if store is not None:
+            store.add(task.key, row)
         results[task.key] = row
         if progress is not None:
             progress(len(results), len(tasks))
         return []
 
-    own = backend is None
-    be = backend or make_backend(workers, dask, max_tasks=len(tasks))
     try:
-        run_tasks(be, tasks, done)
+        left = [t for t in tasks if t.key not in results]
+        if left:
+            own = backend is None
+            be = backend or make_backend(workers, dask, max_tasks=len(left))
+            try:
+                run_tasks(be, left, done)
+            finally:
+                if own:
+                    be.close()
     finally:
-        if own:
-            be.close()
+        if store is not None:
+            store.close()
     return [results[t.key] for t in tasks]
 
 

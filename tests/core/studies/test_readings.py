@@ -72,3 +72,16 @@ def test_rows_are_the_solvers_results_and_the_summaries_pick_them(tmp_path: Path
     assert rd.label(rows[1]) == "payload=hip" and rd.label(rows[0]) == "ours"
     csv_path, json_path = rd.write_readings(rows, tmp_path)
     assert len(csv_path.read_text().splitlines()) == 3 and '"paper_economy": 0.28' in json_path.read_text()
+
+
+def test_a_rerun_into_the_same_directory_resumes(tmp_path: Path) -> None:
+    m = ModelParams()
+    points = [{**rd.default_reading(), "foot": "swapped"}]
+    first = rd.run_readings(m, points=points, durations=(0.5,), workers=1, store_dir=tmp_path)
+    seen: list[tuple[int, int]] = []
+    again = rd.run_readings(m, points=points, durations=(0.5,), workers=1, store_dir=tmp_path,
+                            progress=lambda done, total: seen.append((done, total)))
+    assert again == first and seen == []  # nothing solved again: every row came from the file
+    assert len((tmp_path / rd.STORE_NAME).read_text().splitlines()) == 2  # the header, one solve
+    with pytest.raises(ExoError, match="readings"):
+        rd.run_readings(m, points=[rd.default_reading()], durations=(0.5,), workers=1, store_dir=tmp_path)
