@@ -34,6 +34,9 @@ def add_parsers(sub: Any) -> None:
                    "finished solves are kept in DIR/readings.jsonl, so a rerun resumes")
     p.add_argument("--restart", action="store_true",
                    help="with --out: discard the solves kept there from other arguments")
+    p.add_argument("--claims", action="store_true",
+                   help="also check the paper's claims (its sweeps, Figs. 10-12) under each reading within "
+                        "2 points of 28 %% (a sweep each)")
     p.add_argument("--json", action="store_true", help="print the rows as JSON")
     p.add_argument("--workers", type=int, metavar="N", help="parallel processes (default: CPU count)")
     p.add_argument("--dask", metavar="ADDR", help="run on this Dask scheduler (tcp://HOST:PORT)")
@@ -43,6 +46,10 @@ def add_parsers(sub: Any) -> None:
 
 def _pct(v: float) -> str:
     return f"{100 * v:5.1f} %" if math.isfinite(v) else "  no gait"
+
+
+def _mark(reproduced: bool | None) -> str:
+    return "yes" if reproduced else "?" if reproduced is None else "no"
 
 
 def _dip(row: dict[str, Any]) -> str:
@@ -78,6 +85,15 @@ def cmd_readings(args: argparse.Namespace) -> int:
             other = by.get((rd.label(r), T2), {"economy": math.nan})
             print(f"  {_pct(r['economy'])} (at {T2:g} s {_pct(other['economy'])}), W_ss exo > alone: "
                   f"{r['W_ss_exo_above_alone']}, clearance {_dip(r)}: {rd.label(r)}")
+        if args.claims:
+            for r in hits:
+                reading = {c.name: r[c.name] for c in rd.CHOICES}
+                claims = rd.claims_under(model, reading, workers=_workers(args), dask=args.dask)
+                if claims is None:
+                    print(f"  claims under {rd.label(r)}: not evaluated (the sweeps use the paper's lean)")
+                    continue
+                marks = ", ".join(f"{c.name.split('.')[0]} {_mark(c.reproduced)}" for c in claims)
+                print(f"  claims under {rd.label(r)}: {marks}")
         best = rd.closest(rows, T)
         clear = [r for r in rows if r["alone_clearance"] and r["exo_clearance"]]
         verdict = (f"28 % is reached (within 2 points) under {len(hits)} combinations of defensible "

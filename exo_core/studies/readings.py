@@ -295,3 +295,18 @@ def write_readings(rows: Sequence[Mapping[str, Any]], out_dir: str | Path) -> tu
            "paper_economy": PAPER_ECONOMY, "rows": [{k: clean(r[k]) for k in COLUMNS} for r in rows]}
     (out / "readings.json").write_text(json.dumps(doc, indent=1), encoding="utf-8")
     return out / "readings.csv", out / "readings.json"
+
+
+def claims_under(model: ModelParams, reading: Mapping[str, str], options: SolverOptions | None = None, *,
+                 workers: int | None = None, dask: Any = None) -> list[Any] | None:
+    """The paper's claims (:func:`exo_core.studies.study.evaluate_claims`: its sweeps of Figs. 10-12 and
+    the headline points) under ``reading``; None for a reading with the backward lean (the sweeps are
+    solved at the paper's boundary angle)."""
+    from exo_core.studies.study import evaluate_claims, headline_comparisons, run_sweep
+
+    r = check_reading(reading)
+    if r["lean"] != BY_NAME["lean"].default:
+        return None
+    m, _ = apply(model, r, DURATIONS[0])
+    points = run_sweep(m, options, workers=workers, dask=dask)
+    return evaluate_claims(m, points, *headline_comparisons(m, options))
