@@ -85,3 +85,7 @@ def test_a_rerun_into_the_same_directory_resumes(tmp_path: Path) -> None:
     assert len((tmp_path / rd.STORE_NAME).read_text().splitlines()) == 2  # the header, one solve
     with pytest.raises(ExoError, match="readings"):
         rd.run_readings(m, points=[rd.default_reading()], durations=(0.5,), workers=1, store_dir=tmp_path)
+
+
+def test_claims_are_not_evaluated_under_another_lean_than_the_sweeps() -> None:
+    assert rd.claims_under(ModelParams(), {"lean": "backward"}) is None
