@@ -14,7 +14,7 @@ import sys
 from typing import Any
 
 from exo_cli.options import add_model_args, model_from_args
-from exo_core.gait.solver import Comparison, GaitResult, GaitSolver, GaitSpec, SolverOptions
+from exo_core.gait.solver import Comparison, GaitResult, GaitSolver, GaitSpec, SolverOptions, compare
 from exo_core.model.biped import Case
 from exo_core.model.params import ModelParams
 
@@ -154,8 +154,12 @@ def cmd_solve(args: argparse.Namespace) -> int:
     spec.validate_for(model)
     options = options_from_args(args)
     cases = [Case.ALONE, Case.EXO] if args.case == "both" else [Case(args.case)]
-    results = {c.value: GaitSolver(model, c, options).solve(spec) for c in cases}
-    comp = Comparison(results["alone"], results["exo"]) if len(results) == 2 else None
+    if len(cases) == 2:  # the biped alone warm-started from the exoskeleton walker (compare)
+        comp: Comparison | None = compare(model, spec, options)
+        assert comp is not None
+        results = {"alone": comp.alone, "exo": comp.exo}
+    else:
+        comp, results = None, {c.value: GaitSolver(model, c, options).solve(spec) for c in cases}
     if args.json:
         doc: dict[str, Any] = {"step_length": spec.step_length, "step_duration": spec.step_duration,
                                "trunk_angle_deg": spec.trunk_angle, "payload_mass": model.payload.mass,

@@ -91,10 +91,6 @@ class SolverOptions:
     shooting_segments: int = param(4, "multiple-shooting segments of a warm-started BVP (1: single shooting)",
                                    "", 1, 32)
     jacobian_coarsening: int = param(8, "ratio of the shooting Jacobian's RK4 step to the flow's", "", 1, 64)
-    locked_knee_start: bool = param(True, "cold-solve the biped alone first from the exoskeleton walker's "
-                                          "solution at the same point (its stance knee unlocked, straight): "
-                                          "one multiple-shooting run instead of seeds that mostly reach the "
-                                          "other branch; the seeds follow if it is not human-like")
 
 
 #: Re-planning by Newton-chord (:meth:`GaitSolver.replan_from`): the largest change of the start
@@ -687,26 +683,6 @@ class GaitSolver:
         self.last = out
         return out
 
-    def _from_locked_knee(self, spec: GaitSpec) -> BVPResult | None:
-        """The human-like solution of the knee-free walker reached from the exoskeleton walker's at ``spec``
-        (same model; its seeds only): the stance shin and thigh start at the locked leg's rate, the other
-        rates as they are. None if either solve does not reach the human-like branch."""
-        locked = GaitSolver(self.model, Case.EXO, self.options).solve_bvp(spec, fallback=Fallback.SEEDS)
-        if not locked.success:
-            return None
-        stance, thigh, shin, trunk = locked.w0
-        rates = np.array([stance, stance, thigh, shin, trunk])
-        nodes = self._warm_guess(spec, rates)
-        if nodes is None:
-            return None
-        w, res, it = self.multiple_shooting(spec, nodes)
-        if not (res < self.options.newton_tol and np.all(np.isfinite(w))):
-            return None
-        feat = self.features(spec, w)
-        if not feat.human_like()[0]:
-            return None
-        return self._converged(spec, w, res, it, feat, 1, " (from the exoskeleton walker's solution)")
-
     def _warm_guess(self, spec: GaitSpec, warm: Array | BVPResult) -> Array | None:
         """Multiple-shooting nodes from a warm start (a neighbouring solution, or initial rates)."""
         M = self.options.shooting_segments
@@ -735,11 +711,6 @@ class GaitSolver:
         if fallback is Fallback.NONE and warm is None:
             raise ParameterError("solve_bvp without a fallback needs a warm start.")
         starts: list[Array] = []
-        if warm is None and fallback is not Fallback.NONE and self.case is Case.ALONE \
-                and self.options.locked_knee_start:
-            found = self._from_locked_knee(spec)
-            if found is not None:
-                return found
         if warm is not None:
             rates = np.asarray(warm.w0 if isinstance(warm, BVPResult) else warm, float)
             nodes = self._warm_guess(spec, warm)
@@ -924,10 +895,22 @@ class GaitSolver:
         return result
 
 
+def knee_free_start(locked: BVPResult) -> Array:
+    """Initial rates for the knee-free walker (``Case.ALONE``) from a solution of the locked-knee one
+    (``Case.EXO``) at the same (L, T): the stance shin and thigh both at the locked leg's rate (the knee
+    starts straight and stays so at first), the other rates as they are. A warm start like any other
+    (:meth:`GaitSolver.solve`): kept only if it reaches the human-like branch, the seeds follow if not."""
+    stance, thigh, shin, trunk = np.asarray(locked.w0, float)
+    return np.array([stance, stance, thigh, shin, trunk])
+
+
 def compare(model: ModelParams, spec: GaitSpec, options: SolverOptions | None = None) -> Comparison:
-    """Solve both cases at ``spec``."""
-    return Comparison(GaitSolver(model, Case.ALONE, options).solve(spec),
-                      GaitSolver(model, Case.EXO, options).solve(spec))
+    """Solve both cases at ``spec``: the exoskeleton walker first, then the biped alone warm-started from
+    its solution (:func:`knee_free_start`): the human-like solution the biped's cold seeds reach, in a
+    fraction of their time (most seeds converge on another branch first)."""
+    exo = GaitSolver(model, Case.EXO, options).solve(spec)
+    alone = GaitSolver(model, Case.ALONE, options)
+    return Comparison(alone.solve(spec, knee_free_start(exo.bvp) if exo.bvp.success else None), exo)
 
 
 def follow_path(path: Iterable[tuple[GaitSolver, GaitSpec]], start: BVPResult, *,

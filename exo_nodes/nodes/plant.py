@@ -170,6 +170,7 @@ class PlantNode(Node):
 
     def on_timer(self) -> None:
         now = time.monotonic()
+        self.clocks.retry(now)  # a pending wrong-clock warning, once its publisher is named
         if not self.ready(now):
             self.last_wall = now
             return

@@ -11,14 +11,18 @@ gets one WARN line naming the node, the topic and the fix::
 
 The plant *is* the clock (``ClockCheck(node, is_clock=True)``, ``now_ns`` its simulated time): an input
 far from it comes from a publisher on another clock, which the line names (the planner started without
-``use_sim_time`` stamps its reference with the wall clock).
+``use_sim_time`` stamps its reference with the wall clock). A latched message can arrive before discovery
+has named its publisher: the warning then waits for the name (:meth:`ClockCheck.retry`, from a timer).
 """
 
 from __future__ import annotations
 
+import time
+
 from rclpy.node import Node
 
 GAP = 3600.0  # s: further apart than any latency, closer than simulated time to the wall clock's epoch
+NAMING = 5.0  # s: the longest wait for discovery to name a publisher before the warning says "unknown"
 
 
 class ClockCheck:
@@ -28,13 +32,29 @@ class ClockCheck:
         self.node = node
         self.is_clock = is_clock
         self.warned = False
+        self.pending: tuple[str, float, float] | None = None  # (topic, gap, deadline): naming its publisher
 
-    def publishers(self, topic: str) -> str:
-        """The nodes publishing ``topic`` (resolved): fully qualified, comma separated ("unknown": none
-        seen)."""
+    def publishers(self, topic: str) -> str | None:
+        """The nodes publishing ``topic`` (resolved): fully qualified, comma separated; None while
+        discovery has not named them yet (no publisher seen, or a node name still unknown)."""
         infos = self.node.get_publishers_info_by_topic(topic)
         names = sorted({f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos})
-        return ", ".join(names) or "unknown"
+        return ", ".join(names) if names and not any("_UNKNOWN_" in n for n in names) else None
+
+    def retry(self, wall: float | None = None) -> None:
+        """Name the publisher of a pending warning (:meth:`stamp` with ``is_clock``) once discovery knows
+        it, or say "unknown" after :data:`NAMING` s; call it from a timer (cheap when nothing pends)."""
+        if self.pending is None:
+            return
+        topic, gap, deadline = self.pending
+        who = self.publishers(topic)
+        if who is None and (time.monotonic() if wall is None else wall) < deadline:
+            return
+        self.pending = None
+        self.node.get_logger().warning(
+            f"{topic} is stamped {-gap:.3g} s from the simulated time {self.node.get_fully_qualified_name()} "
+            f"publishes on /clock: its publisher ({who or 'unknown'}) runs on another clock; start it with "
+            "-p use_sim_time:=true, as every node of the graph")
 
     def stamp(self, topic: str, stamp_ns: int, now_ns: int) -> None:
         """One input on ``topic`` (relative or resolved) stamped ``stamp_ns`` arriving at clock time
@@ -48,11 +68,11 @@ class ClockCheck:
         topic = self.node.resolve_topic_name(topic)
         sim = bool(self.node.get_parameter("use_sim_time").value)
         name = self.node.get_fully_qualified_name()
-        if self.is_clock:
-            why = (f"{topic} is stamped {-gap:.3g} s from the simulated time {name} publishes on /clock: its "
-                   f"publisher ({self.publishers(topic)}) runs on another clock; start it with "
-                   "-p use_sim_time:=true, as every node of the graph")
-        elif gap > 0 and not sim:
+        if self.is_clock:  # named when discovery knows the publisher (a latched message can come first)
+            self.pending = (topic, gap, time.monotonic() + NAMING)
+            self.retry()
+            return
+        if gap > 0 and not sim:
             why = (f"{name} runs on the wall clock, but {topic} is stamped in simulated time ({gap:.3g} s "
                    "apart): start it with -p use_sim_time:=true, as every node of the graph")
         elif gap < 0 and sim:

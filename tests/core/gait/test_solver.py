@@ -334,13 +334,13 @@ def test_follow_path_passes_over_failed_points_when_asked() -> None:
 
 @pytest.mark.parametrize("L, T", [(0.5, 0.45), (0.5, 0.5), (0.4, 0.45), (0.6, 0.55), (0.3, 0.4)])
 def test_the_biped_alone_from_the_locked_knee_start_is_the_seeds_solution(L: float, T: float) -> None:
-    """A cold solve of the biped alone starts from the exoskeleton walker's solution (stance knee
-    unlocked, straight): the same human-like solution the seeds reach, to the solver's tolerance."""
+    """compare() warm-starts the biped alone from the exoskeleton walker's solution (stance knee
+    unlocked, straight): the same human-like solution a cold solve's seeds reach, to the solver's
+    tolerance."""
     spec = GaitSpec(L, T)
-    fast = GaitSolver(ModelParams(), Case.ALONE).solve_bvp(spec)
-    seeds = GaitSolver(ModelParams(), Case.ALONE, SolverOptions(locked_knee_start=False)).solve_bvp(spec)
-    assert fast.success and seeds.success, (fast.message, seeds.message)
-    assert fast.message.endswith("(from the exoskeleton walker's solution)")
-    assert "exoskeleton" not in seeds.message
-    assert np.abs(fast.w0 - seeds.w0).max() < 1e-9
-    assert fast.features.human_like()[0]
+    c = compare(ModelParams(), spec)
+    cold = GaitSolver(ModelParams(), Case.ALONE).solve_bvp(spec)
+    assert c.alone.bvp.success and cold.success, (c.alone.bvp.message, cold.message)  # (0.3, 0.4): no DS
+    assert "warm start" in c.alone.bvp.message and "warm start" not in cold.message
+    assert np.abs(c.alone.bvp.w0 - cold.w0).max() < 1e-9
+    assert c.alone.bvp.features.human_like()[0]
