@@ -12,8 +12,9 @@ before the timed runs (a cold Numba cache is built there: ~30 s after a reinstal
 byte for byte the baseline's. Targets: ``exo --help`` <= 0.3 s, ``exo solve`` <= 1.5 s (medians).
 
 ``--breakdown`` also times, in one process, where ``exo solve``'s time goes: importing its command
-module, each case's solve (the first one also loads the Numba kernels from the cache), and each again
-(in-process warm: the solve alone).
+module, the exoskeleton walker's solve (the first one also loads the Numba kernels from the cache), the
+biped alone's from its solution as ``compare`` does it (and from the cold seeds, for comparison), and
+each again (in-process warm: the solve alone).
 
 Run: ``.venv/bin/python bench/bench_cli.py [--repeat N] [--breakdown]`` from the repository root, after
 ``pip install .`` of the tree to be measured (it times the installed package; it warns when that differs
@@ -50,12 +51,18 @@ from exo_core.model.biped import Case
 from exo_core.model.params import ModelParams
 t1 = time.perf_counter()
 print(f"import exo_cli.commands.solve (numpy, scipy.optimize, numba, the solver): {t1 - t0:6.3f} s")
+from exo_core.gait.solver import knee_free_start
 spec, model = GaitSpec(0.5, 0.45), ModelParams()
 for run in ("first (kernels loaded from the cache)", "again (in-process warm)"):
-    for case in (Case.ALONE, Case.EXO):
-        t = time.perf_counter()
-        r = GaitSolver(model, case, SolverOptions()).solve(spec)
-        print(f"solve {case.value:5s} {run}: {time.perf_counter() - t:6.3f} s ({r.status.value})")
+    t = time.perf_counter()
+    exo = GaitSolver(model, Case.EXO, SolverOptions()).solve(spec)
+    print(f"solve exo {run}: {time.perf_counter() - t:6.3f} s ({exo.status.value})")
+    t = time.perf_counter()
+    alone = GaitSolver(model, Case.ALONE, SolverOptions()).solve(spec, knee_free_start(exo.bvp))
+    print(f"solve alone from the exo solution {run}: {time.perf_counter() - t:6.3f} s ({alone.status.value})")
+    t = time.perf_counter()
+    cold = GaitSolver(model, Case.ALONE, SolverOptions()).solve(spec)
+    print(f"  (alone from the cold seeds instead: {time.perf_counter() - t:6.3f} s)")
 """
 
 
