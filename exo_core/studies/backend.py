@@ -337,6 +337,20 @@ def run_tasks(backend: Backend, tasks: Iterable[Task],
         raise
 
 
+def run_on(tasks: list[Task], on_result: Callable[[Task, Any], Iterable[Task]], *,
+           backend: Backend | None = None, workers: int | None = None, dask: Any = None) -> None:
+    """:func:`run_tasks` on ``backend``, or on one made for the run (:func:`make_backend`: Dask, else
+    ``workers`` local processes, at most one per task) and closed after it."""
+    if not tasks:
+        return
+    be = backend or make_backend(workers, dask, max_tasks=len(tasks))
+    try:
+        run_tasks(be, tasks, on_result)
+    finally:
+        if backend is None:
+            be.close()
+
+
 # -- completed tasks on disk ---------------------------------------------------------------------
 class StoreMismatch(ExoError):
     """The store holds results of a run with other arguments."""

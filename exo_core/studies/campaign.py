@@ -37,7 +37,7 @@ from exo_core.model.params import ModelParams
 from exo_core.sim.closed_loop import LoopConfig, simulate
 from exo_core.sim.plant import PlantConfig, PlantEventKind
 from exo_core.sim.sensors import Injection
-from exo_core.studies.backend import Backend, Task, make_backend, run_tasks
+from exo_core.studies.backend import Backend, Task, run_on
 
 
 @dataclass(frozen=True)
@@ -235,11 +235,5 @@ def run_campaign(model: ModelParams, combos: Sequence[Combination], cfg: Campaig
             progress(len(results), len(tasks))
         return []
 
-    own = backend is None
-    be = backend or make_backend(workers, dask, max_tasks=len(tasks))
-    try:
-        run_tasks(be, tasks, done)
-    finally:
-        if own:
-            be.close()
+    run_on(tasks, done, backend=backend, workers=workers, dask=dask)
     return [results[t.key] for t in tasks]

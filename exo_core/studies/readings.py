@@ -34,7 +34,7 @@ from typing import Any
 from exo_core.common.errors import ExoError
 from exo_core.gait.solver import GaitSpec, SolverOptions, compare
 from exo_core.model.params import ModelParams, PayloadPlacement
-from exo_core.studies.backend import Backend, Task, make_backend, run_tasks
+from exo_core.studies.backend import Backend, Task, run_on
 
 #: The paper's headline: ≈ 28 % less energy with the exoskeleton carrying 40 kg, at (0.5 m, 0.5 s).
 PAPER_ECONOMY = 0.28
@@ -205,15 +205,7 @@ def run_readings(model: ModelParams, options: SolverOptions | None = None, *,
         return []
 
     try:
-        left = [t for t in tasks if t.key not in results]
-        if left:
-            own = backend is None
-            be = backend or make_backend(workers, dask, max_tasks=len(left))
-            try:
-                run_tasks(be, left, done)
-            finally:
-                if own:
-                    be.close()
+        run_on([t for t in tasks if t.key not in results], done, backend=backend, workers=workers, dask=dask)
     finally:
         if store is not None:
             store.close()

@@ -19,7 +19,7 @@ from exo_core.bag.qos import load_qos_overrides
 from exo_core.bag.record_args import ARRAYS, ZSTD_LEVEL, RecordConfig, Selection, default_output
 from exo_core.common.errors import ExoError
 from exo_nodes.runtime.lifecycle import run_node
-from exo_nodes.runtime.parameters import config_from_node, declare_config, string_array
+from exo_nodes.runtime.parameters import config_from_node, declare_config, options_as_parameters, string_array
 from exo_nodes.runtime.recorder import Recorder
 
 
@@ -58,22 +58,12 @@ class RecorderNode(Node):
 
 
 def command_line(argv: list[str]) -> list[str]:
-    """``argv`` with ``ros2 bag record``'s topics and options (the words before ``--ros-args``) turned into
-    the parameters they stand for (before the ROS arguments given, which win). ExoError (one sentence) for
-    a bad value; argparse exits 2 for a malformed option, 0 after ``--help``."""
-    from rclpy.utilities import remove_ros_args
-
+    """``argv`` with ``ros2 bag record``'s topics and options turned into the node's parameters
+    (:func:`~exo_nodes.runtime.parameters.options_as_parameters`)."""
     from exo_core.bag.record_args import add_record_arguments, record_argv
-    from exo_core.common.cli import Parser
 
-    own = remove_ros_args(argv)[1:]
-    if not own:
-        return argv
-    parser = Parser(prog=argv[0], description="Record topics like `ros2 bag record` (same options); ROS "
-                                              "arguments go after --ros-args.")
-    add_record_arguments(parser)
-    ros = argv[argv.index("--ros-args"):] if "--ros-args" in argv else []
-    return record_argv(parser.parse_args(own), argv[0]) + ros[1:]
+    return options_as_parameters(argv, "Record topics like `ros2 bag record` (same options); ROS "
+                                       "arguments go after --ros-args.", add_record_arguments, record_argv)
 
 
 def main(args: list[str] | None = None) -> int:

@@ -38,7 +38,7 @@ from exo_core.bag.reader import open_bag
 from exo_core.common.errors import ExoError
 from exo_nodes.interfaces.qos import to_rclpy
 from exo_nodes.runtime.lifecycle import run_node
-from exo_nodes.runtime.parameters import config_from_node, declare_config, string_array
+from exo_nodes.runtime.parameters import config_from_node, declare_config, options_as_parameters, string_array
 
 RUNTIME = ("rate",)  # the one parameter that changes a playback under way; the others are read at start-up
 
@@ -193,22 +193,12 @@ class Replay(Node):
 
 
 def command_line(argv: list[str]) -> list[str]:
-    """``argv`` with ``ros2 bag play``'s positional BAG and options (the words before ``--ros-args``) turned
-    into the parameters they stand for (before the ROS arguments given, which win). ExoError (one
-    sentence) for a bad value; argparse exits 2 for a malformed option, 0 after ``--help``."""
-    from rclpy.utilities import remove_ros_args
-
+    """``argv`` with ``ros2 bag play``'s positional BAG and options turned into the node's parameters
+    (:func:`~exo_nodes.runtime.parameters.options_as_parameters`)."""
     from exo_core.bag.play_args import add_play_arguments, replay_argv
-    from exo_core.common.cli import Parser
 
-    own = remove_ros_args(argv)[1:]
-    if not own:
-        return argv
-    parser = Parser(prog=argv[0], description="Play a bag like `ros2 bag play` (same "
-                                     "options); ROS arguments go after --ros-args.")
-    add_play_arguments(parser)
-    ros = argv[argv.index("--ros-args"):] if "--ros-args" in argv else []
-    return replay_argv(parser.parse_args(own), argv[0]) + ros[1:]
+    return options_as_parameters(argv, "Play a bag like `ros2 bag play` (same options); ROS arguments go "
+                                       "after --ros-args.", add_play_arguments, replay_argv)
 
 
 def main(args: list[str] | None = None) -> int:

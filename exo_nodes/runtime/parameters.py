@@ -285,3 +285,22 @@ def string_array(node: Node, name: str, doc: str) -> list[str]:
         node.set_parameters([Parameter(name, kind, [])])
     node.set_descriptor(name, ParameterDescriptor(description=doc, type=kind.value, read_only=True))
     return list(node.get_parameter(name).value)
+
+
+def options_as_parameters(argv: list[str], description: str, add_arguments: Callable[[Any], None],
+                          to_argv: Callable[[Any, str], list[str]]) -> list[str]:
+    """``argv`` with a node's own command-line options (the words before ``--ros-args``: ``ros2 bag
+    play``'s or ``record``'s) turned into the parameters they stand for by ``to_argv(namespace, prog)``,
+    before the ROS arguments given (which win). ``add_arguments(parser)`` declares the options. ExoError
+    (one sentence) for a bad value; argparse exits 2 for a malformed option, 0 after ``--help``."""
+    from rclpy.utilities import remove_ros_args
+
+    from exo_core.common.cli import Parser
+
+    own = remove_ros_args(argv)[1:]
+    if not own:
+        return argv
+    parser = Parser(prog=argv[0], description=description)
+    add_arguments(parser)
+    ros = argv[argv.index("--ros-args"):] if "--ros-args" in argv else []
+    return to_argv(parser.parse_args(own), argv[0]) + ros[1:]
