@@ -233,6 +233,17 @@ def _check_header(rf: _RecordFile, scan: _FileScan) -> int:
     return rec[2]
 
 
+_SUMMARY_TYPES: dict[int, Any] = {Opcode.SCHEMA: Schema, Opcode.CHANNEL: Channel,
+                                  Opcode.STATISTICS: Statistics, Opcode.CHUNK_INDEX: ChunkIndex}
+
+
+def summary_record(op: int, body: bytes) -> Schema | Channel | Statistics | ChunkIndex | None:
+    """The summary-section record of opcode ``op`` that a reader uses (None for the others); raises one
+    of ``_PARSE_ERRORS`` for a malformed one."""
+    cls = _SUMMARY_TYPES.get(op)
+    return None if cls is None else _parse(cls, body)
+
+
 def _read_summary(rf: _RecordFile, scan: _FileScan) -> bool:
     """Fill ``scan`` from the footer and summary; False if the file has no usable summary."""
     if rf.size < 8 + _FOOTER_LEN + 8 or rf.read(rf.size - 8, 8) != MAGIC:
@@ -269,16 +280,15 @@ def _read_summary(rf: _RecordFile, scan: _FileScan) -> bool:
                                   "runs past the footer")
         body = summary[pos + 9:pos + 9 + length]
         try:
-            if op == Opcode.SCHEMA:
-                s = _parse(Schema, body)
-                scan.schemas[s.id] = s
-            elif op == Opcode.CHANNEL:
-                c = _parse(Channel, body)
-                scan.channels[c.id] = c
-            elif op == Opcode.STATISTICS:
-                stats = _parse(Statistics, body)
-            elif op == Opcode.CHUNK_INDEX:
-                chunk_indexes.append(_parse(ChunkIndex, body))
+            item = summary_record(op, body)
+            if isinstance(item, Schema):
+                scan.schemas[item.id] = item
+            elif isinstance(item, Channel):
+                scan.channels[item.id] = item
+            elif isinstance(item, Statistics):
+                stats = item
+            elif isinstance(item, ChunkIndex):
+                chunk_indexes.append(item)
         except _PARSE_ERRORS as exc:
             raise CorruptBagError(f"{where}: record (opcode {op:#x}) at byte {footer.summary_start + pos} "
                                   f"is malformed: {exc!r}") from None

@@ -48,6 +48,7 @@ from exo_core.bag.reader import (
     _LooseMsg,
     _parse,
     _validate_channels,
+    summary_record,
 )
 
 _CHUNK_FIXED = 8 + 8 + 8 + 4 + 4  # start, end, uncompressed size, CRC, compression-name length
@@ -165,18 +166,16 @@ class _Walker:
                 bad.append(f"record at byte {pos} runs past the Footer")
                 break
             op, length = h
-            rec = bytes(self.buf[pos + 9:pos + 9 + length])
             try:
-                if op == Opcode.SCHEMA:
-                    s = _parse(Schema, rec)
-                    self.fallback_schemas[s.id] = s
-                elif op == Opcode.CHANNEL:
-                    c = _parse(Channel, rec)
-                    self.fallback_channels[c.id] = c
-                elif op == Opcode.STATISTICS:
-                    self.stats = _parse(Statistics, rec)
-                elif op == Opcode.CHUNK_INDEX:
-                    indexes.append(_parse(ChunkIndex, rec))
+                rec = summary_record(op, bytes(self.buf[pos + 9:pos + 9 + length]))
+                if isinstance(rec, Schema):
+                    self.fallback_schemas[rec.id] = rec
+                elif isinstance(rec, Channel):
+                    self.fallback_channels[rec.id] = rec
+                elif isinstance(rec, Statistics):
+                    self.stats = rec
+                elif isinstance(rec, ChunkIndex):
+                    indexes.append(rec)
             except _PARSE_ERRORS as exc:
                 bad.append(f"record (opcode {op:#x}) at byte {pos} is malformed ({type(exc).__name__})")
             pos += 9 + length
