@@ -234,3 +234,29 @@ def test_an_empty_file_is_recovered_to_an_empty_bag(tmp_path: Path) -> None:
     report = recover(empty)
     assert report.changed and report.messages_kept == 0
     assert open_bag(empty).info.message_count == 0 and verify(empty) == []
+
+
+def test_info_takes_start_and_end_from_the_chunk_indexes_when_the_statistics_disagree(tmp_path: Path) -> None:
+    """A Statistics record whose span differs from the chunk indexes' (its CRC made to match again, so the
+    summary reads): info shows the chunks' span, with a warning; --verify names the disagreement."""
+    import struct
+    import zlib
+
+    src = write_source(tmp_path / "src.mcap", CompressionType.NONE)
+    data = bytearray(src.read_bytes())
+    size = len(data)
+    foot = size - 8 - 29
+    summary_start = struct.unpack_from("<Q", data, foot + 9)[0]
+    at = data.index(b"\x0b", summary_start)  # the Statistics opcode (the summary's records in order)
+    while struct.unpack_from("<Q", data, at + 1)[0] > size:  # not a record start: look further
+        at = data.index(b"\x0b", at + 1)
+    start_at = at + 9 + 8 + 2 + 4 + 4 + 4  # message_count, schema, channel, attachment, metadata counts
+    start_at += 4  # chunk_count
+    struct.pack_into("<Q", data, start_at, T0 - 5 * 10**9)  # message_start_time 5 s too early
+    crc = zlib.crc32(bytes(data[summary_start:foot]) + bytes(data[foot:foot + 25]))
+    struct.pack_into("<I", data, foot + 25, crc)
+    case = tmp_path / "case.mcap"
+    case.write_bytes(bytes(data))
+    info = open_bag(case).info
+    assert info.start_ns == T0 and any("chunk indexes' span is shown" in w for w in info.warnings)
+    assert any("Statistics record says the messages span" in line for line in verify(case))
