@@ -67,7 +67,8 @@ def gauss_solve(A: Array, b: Array, x: Array, tiny: float) -> bool:
 
 @njit(cache=True, fastmath=False)
 def _accel(t: float, p: Array, w: Array, mu: Array, beta: Array, inertia: Array, g: float, mt: float,
-           heel: float, cop_end: float, ly: float, T: float, ankle: bool, out: Array, M: Array, rhs: Array,
+           heel: float, cop_end: float, ly: float, c4: float, T: float, ankle: bool, out: Array, M: Array,
+           rhs: Array,
            sq: Array, cq: Array) -> float:
     """Accelerations into ``out``; returns Gamma5. M (n, n), rhs, sq, cq (n,) are work arrays."""
     n = p.shape[0]
@@ -85,7 +86,8 @@ def _accel(t: float, p: Array, w: Array, mu: Array, beta: Array, inertia: Array,
     k0 = 0.0
     if ankle:
         s = t / T
-        lx = -heel + (3.0 * s * s - 2.0 * s * s * s) * (cop_end + heel)
+        lx = -heel + (3.0 * s * s - 2.0 * s * s * s + c4 * (s * s * (1.0 - s) * (1.0 - s))) * (cop_end
+                                                                                        + heel)
         for j in range(n):
             kj = beta[j] * (-lx * sq[j] - ly * cq[j])
             M[0, j] -= kj
@@ -96,7 +98,8 @@ def _accel(t: float, p: Array, w: Array, mu: Array, beta: Array, inertia: Array,
     gamma5 = 0.0
     if ankle:
         s = t / T
-        lx = -heel + (3.0 * s * s - 2.0 * s * s * s) * (cop_end + heel)
+        lx = -heel + (3.0 * s * s - 2.0 * s * s * s + c4 * (s * s * (1.0 - s) * (1.0 - s))) * (cop_end
+                                                                                        + heel)
         for j in range(n):
             gamma5 += beta[j] * (-lx * sq[j] - ly * cq[j]) * out[j]
         gamma5 += k0
@@ -105,11 +108,11 @@ def _accel(t: float, p: Array, w: Array, mu: Array, beta: Array, inertia: Array,
 
 @njit(cache=True)
 def _deriv(t: float, y: Array, mu: Array, beta: Array, inertia: Array, g: float, mt: float, heel: float,
-           cop_end: float, ly: float, T: float, ankle: bool, dy: Array, work: Array) -> None:
+           cop_end: float, ly: float, c4: float, T: float, ankle: bool, dy: Array, work: Array) -> None:
     """Augmented state derivative into ``dy``; ``work`` (n + 4, n) is scratch space."""
     n = (y.shape[0] - 1) // 2
     a = work[n]
-    gamma5 = _accel(t, y[:n], y[n:2 * n], mu, beta, inertia, g, mt, heel, cop_end, ly, T, ankle, a,
+    gamma5 = _accel(t, y[:n], y[n:2 * n], mu, beta, inertia, g, mt, heel, cop_end, ly, c4, T, ankle, a,
                     work[:n], work[n + 1], work[n + 2], work[n + 3])
     for i in range(n):
         dy[i] = y[n + i]
@@ -119,7 +122,8 @@ def _deriv(t: float, y: Array, mu: Array, beta: Array, inertia: Array, g: float,
 
 @njit(cache=True)
 def _rk4(y: Array, t0: float, t1: float, nsteps: int, mu: Array, beta: Array, inertia: Array, g: float,
-         mt: float, heel: float, cop_end: float, ly: float, T: float, ankle: bool, out: Array) -> None:
+         mt: float, heel: float, cop_end: float, ly: float, c4: float, T: float, ankle: bool,
+         out: Array) -> None:
     """RK4 from t0 to t1 in nsteps, updating the augmented state ``y`` in place.
 
     ``out`` (nsteps+1, 2n+1) receives every state when it has nsteps+1 rows (else it is unused).
@@ -138,16 +142,16 @@ def _rk4(y: Array, t0: float, t1: float, nsteps: int, mu: Array, beta: Array, in
     work = np.empty((n + 4, n))
     for i in range(nsteps):
         t = t0 + i * h
-        _deriv(t, y, mu, beta, inertia, g, mt, heel, cop_end, ly, T, ankle, k1, work)
+        _deriv(t, y, mu, beta, inertia, g, mt, heel, cop_end, ly, c4, T, ankle, k1, work)
         for j in range(m):
             tmp[j] = y[j] + 0.5 * h * k1[j]
-        _deriv(t + 0.5 * h, tmp, mu, beta, inertia, g, mt, heel, cop_end, ly, T, ankle, k2, work)
+        _deriv(t + 0.5 * h, tmp, mu, beta, inertia, g, mt, heel, cop_end, ly, c4, T, ankle, k2, work)
         for j in range(m):
             tmp[j] = y[j] + 0.5 * h * k2[j]
-        _deriv(t + 0.5 * h, tmp, mu, beta, inertia, g, mt, heel, cop_end, ly, T, ankle, k3, work)
+        _deriv(t + 0.5 * h, tmp, mu, beta, inertia, g, mt, heel, cop_end, ly, c4, T, ankle, k3, work)
         for j in range(m):
             tmp[j] = y[j] + h * k3[j]
-        _deriv(t + h, tmp, mu, beta, inertia, g, mt, heel, cop_end, ly, T, ankle, k4, work)
+        _deriv(t + h, tmp, mu, beta, inertia, g, mt, heel, cop_end, ly, c4, T, ankle, k4, work)
         for j in range(m):
             y[j] += h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
         if record:
@@ -156,14 +160,15 @@ def _rk4(y: Array, t0: float, t1: float, nsteps: int, mu: Array, beta: Array, in
 
 @njit(cache=True)
 def integrate(p0: Array, w0: Array, T: float, nsteps: int, mu: Array, beta: Array, inertia: Array, g: float,
-              mt: float, heel: float, cop_end: float, ly: float, ankle: bool, record: bool) -> Array:
+              mt: float, heel: float, cop_end: float, ly: float, c4: float, ankle: bool,
+              record: bool) -> Array:
     """RK4 over [0, T]; returns the states (nsteps+1, 2n+1) if ``record`` else the final one (1, 2n+1)."""
     n = p0.shape[0]
     y = np.zeros(2 * n + 1)
     y[:n] = p0
     y[n:2 * n] = w0
     out = np.empty((nsteps + 1 if record else 1, 2 * n + 1))
-    _rk4(y, 0.0, T, nsteps, mu, beta, inertia, g, mt, heel, cop_end, ly, T, ankle, out)
+    _rk4(y, 0.0, T, nsteps, mu, beta, inertia, g, mt, heel, cop_end, ly, c4, T, ankle, out)
     if not record:
         out[0] = y
     return out
@@ -171,7 +176,7 @@ def integrate(p0: Array, w0: Array, T: float, nsteps: int, mu: Array, beta: Arra
 
 @njit(cache=True)
 def segments(Y0: Array, times: Array, steps: int, T: float, mu: Array, beta: Array, inertia: Array,
-             g: float, mt: float, heel: float, cop_end: float, ly: float, eps: float,
+             g: float, mt: float, heel: float, cop_end: float, ly: float, c4: float, eps: float,
              jacobian: bool) -> tuple[Array, Array]:
     """Multiple shooting: flow each node state Y0[k] (M, 2n+1) over [times[k], times[k+1]].
 
@@ -186,14 +191,15 @@ def segments(Y0: Array, times: Array, steps: int, T: float, mu: Array, beta: Arr
     dummy = np.empty((1, m))
     for k in range(M):
         y = Y0[k].copy()
-        _rk4(y, times[k], times[k + 1], steps, mu, beta, inertia, g, mt, heel, cop_end, ly, T, True, dummy)
+        _rk4(y, times[k], times[k + 1], steps, mu, beta, inertia, g, mt, heel, cop_end, ly, c4, T, True,
+             dummy)
         ends[k] = y
         if jacobian:
             for j in range(n2):
                 yp = Y0[k].copy()
                 yp[j] += eps
-                _rk4(yp, times[k], times[k + 1], steps, mu, beta, inertia, g, mt, heel, cop_end, ly, T, True,
-                     dummy)
+                _rk4(yp, times[k], times[k + 1], steps, mu, beta, inertia, g, mt, heel, cop_end, ly, c4, T,
+                     True, dummy)
                 for i in range(m):
                     sens[k, i, j] = (yp[i] - y[i]) / eps
     return ends, sens
@@ -201,18 +207,18 @@ def segments(Y0: Array, times: Array, steps: int, T: float, mu: Array, beta: Arr
 
 @njit(cache=True)
 def shoot_with_jacobian(p0: Array, w0: Array, T: float, nsteps: int, mu: Array, beta: Array, inertia: Array,
-                        g: float, mt: float, heel: float, cop_end: float, ly: float,
+                        g: float, mt: float, heel: float, cop_end: float, ly: float, c4: float,
                         eps: float) -> tuple[Array, Array]:
     """Final state (2n+1,) and d p(T) / d w0 (n, n) by central differences of whole integrations."""
     n = p0.shape[0]
-    base = integrate(p0, w0, T, nsteps, mu, beta, inertia, g, mt, heel, cop_end, ly, True, False)[0]
+    base = integrate(p0, w0, T, nsteps, mu, beta, inertia, g, mt, heel, cop_end, ly, c4, True, False)[0]
     J = np.empty((n, n))
     wp = w0.copy()
     for j in range(n):
         wp[j] = w0[j] + eps
-        fp = integrate(p0, wp, T, nsteps, mu, beta, inertia, g, mt, heel, cop_end, ly, True, False)[0]
+        fp = integrate(p0, wp, T, nsteps, mu, beta, inertia, g, mt, heel, cop_end, ly, c4, True, False)[0]
         wp[j] = w0[j] - eps
-        fm = integrate(p0, wp, T, nsteps, mu, beta, inertia, g, mt, heel, cop_end, ly, True, False)[0]
+        fm = integrate(p0, wp, T, nsteps, mu, beta, inertia, g, mt, heel, cop_end, ly, c4, True, False)[0]
         wp[j] = w0[j]
         for i in range(n):
             J[i, j] = (fp[i] - fm[i]) / (2.0 * eps)
@@ -221,7 +227,7 @@ def shoot_with_jacobian(p0: Array, w0: Array, T: float, nsteps: int, mu: Array, 
 
 @njit(cache=True)
 def sample(t: Array, P: Array, W: Array, T: float, mu: Array, beta: Array, inertia: Array, g: float,
-           mt: float, heel: float, cop_end: float, ly: float) -> tuple[Array, Array, Array]:
+           mt: float, heel: float, cop_end: float, ly: float, c4: float) -> tuple[Array, Array, Array]:
     """Accelerations (K, n), ground reaction r1 (K, 2) and Gamma5 (K,) at samples (t, P, W).
 
     Same formulas as :meth:`exo_core.dynamics.single_support.StanceDynamics.accel` (with the ankle torque).
@@ -238,7 +244,8 @@ def sample(t: Array, P: Array, W: Array, T: float, mu: Array, beta: Array, inert
     for k in range(K):
         p = P[k]
         w = W[k]
-        G5[k] = _accel(t[k], p, w, mu, beta, inertia, g, mt, heel, cop_end, ly, T, True, a, work, v1, v2, v3)
+        G5[k] = _accel(t[k], p, w, mu, beta, inertia, g, mt, heel, cop_end, ly, c4, T, True, a, work, v1, v2,
+                       v3)
         rx = 0.0
         ry = mt * g
         for j in range(n):
@@ -258,9 +265,9 @@ def warmup() -> None:
     for n in (4, 5):
         mu = np.eye(n)
         z = np.zeros(n)
-        integrate(z, z, 0.1, 2, mu, np.ones(n), np.ones(n), 9.81, 1.0, 0.04, 0.07, 0.07, True, False)
-        shoot_with_jacobian(z, z, 0.1, 2, mu, np.ones(n), np.ones(n), 9.81, 1.0, 0.04, 0.07, 0.07, 1e-6)
+        integrate(z, z, 0.1, 2, mu, np.ones(n), np.ones(n), 9.81, 1.0, 0.04, 0.07, 0.07, 0.0, True, False)
+        shoot_with_jacobian(z, z, 0.1, 2, mu, np.ones(n), np.ones(n), 9.81, 1.0, 0.04, 0.07, 0.07, 0.0, 1e-6)
         Z = np.zeros((1, n))
         segments(np.zeros((2, 2 * n + 1)), np.array([0.0, 0.05, 0.1]), 2, 0.1, mu, np.ones(n), np.ones(n),
-                 9.81, 1.0, 0.04, 0.07, 0.07, 1e-7, True)
-        sample(np.zeros(1), Z, Z, 0.1, mu, np.ones(n), np.ones(n), 9.81, 1.0, 0.04, 0.07, 0.07)
+                 9.81, 1.0, 0.04, 0.07, 0.07, 0.0, 1e-7, True)
+        sample(np.zeros(1), Z, Z, 0.1, mu, np.ones(n), np.ones(n), 9.81, 1.0, 0.04, 0.07, 0.07, 0.0)

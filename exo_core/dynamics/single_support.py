@@ -25,26 +25,32 @@ import numpy as np
 
 from exo_core.model.biped import Array, Biped, PlanarChain, up
 
+
 # psi(s) = a0 + a1 s + a2 s^2 + a3 s^3 + a4 s^4 with psi(0)=0, psi(1)=1, psi'(0)=psi'(1)=0,
 # psi(1/2)=1/2 (§3.2). Solving the five conditions gives a = (0, 0, 3, -2, 0): the quartic
 # coefficient vanishes and psi is the cubic "smoothstep" 3 s^2 - 2 s^3 (symmetric about 1/2,
 # so the fifth condition adds nothing). See tests/core/dynamics/test_single_support.py.
-PSI_COEFFS: Array = np.linalg.solve(
-    np.array([[1, 0, 0, 0, 0], [1, 1, 1, 1, 1], [0, 1, 0, 0, 0], [0, 1, 2, 3, 4],
-              [1, 0.5, 0.25, 0.125, 0.0625]], dtype=float),
-    np.array([0, 1, 0, 0, 0.5], dtype=float))
+def psi_coeffs(mid: float = 0.5) -> Array:
+    """a0..a4 of eq. (16) from its five conditions, with psi(1/2) = ``mid`` (``Foot.psi_mid``)."""
+    return np.asarray(np.linalg.solve(
+        np.array([[1, 0, 0, 0, 0], [1, 1, 1, 1, 1], [0, 1, 0, 0, 0], [0, 1, 2, 3, 4],
+                  [1, 0.5, 0.25, 0.125, 0.0625]], dtype=float),
+        np.array([0, 1, 0, 0, mid], dtype=float)))
 
 
-def psi(s: Array | float) -> Array:
-    """COP progression psi(t/T) of eq. (16); s in [0, 1]."""
-    a = PSI_COEFFS
+PSI_COEFFS: Array = psi_coeffs(0.5)
+
+
+def psi(s: Array | float, mid: float = 0.5) -> Array:
+    """COP progression psi(t/T) of eq. (16); s in [0, 1]; ``mid`` = psi(1/2)."""
+    a = PSI_COEFFS if mid == 0.5 else psi_coeffs(mid)
     s = np.asarray(s, dtype=float)
     return np.asarray(a[0] + s * (a[1] + s * (a[2] + s * (a[3] + s * a[4]))))
 
 
-def cop_abscissa(s: Array | float, heel: float, cop_end: float) -> Array:
-    """l_x(t/T) of eq. (15), m (forward of the ankle's projection)."""
-    return np.asarray(-heel + psi(s) * (cop_end + heel))
+def cop_abscissa(s: Array | float, heel: float, cop_end: float, mid: float = 0.5) -> Array:
+    """l_x(t/T) of eq. (15), m (forward of the ankle's projection); ``mid`` = psi(1/2)."""
+    return np.asarray(-heel + psi(s, mid) * (cop_end + heel))
 
 
 @dataclass(frozen=True)
@@ -101,7 +107,7 @@ class StanceDynamics:
         beta = ch.beta
         sq, cq = np.sin(p), np.cos(p)
         foot = self.biped.model.contact_foot  # the zero foot with pointed feet: k = 0, k0 = 0
-        lx = float(cop_abscissa(min(max(t / T, 0.0), 1.0), foot.heel, foot.cop_end))
+        lx = float(cop_abscissa(min(max(t / T, 0.0), 1.0), foot.heel, foot.cop_end, foot.psi_mid))
         ly = foot.ankle_height
         # r = sum_j beta_j (pdd_j e_perp_j - w_j^2 e_j) + m g y
         k = beta * (-lx * sq - ly * cq)

@@ -262,7 +262,8 @@ class GaitSolver:
         self.dyn = StanceDynamics.of(self.biped, knee_locked=case is Case.EXO)
         ch = self.dyn.chain
         f = model.contact_foot  # pointed feet: the zero foot, so the compiled COP law gives Gamma5 = 0
-        self._consts = (ch.mu, ch.beta, ch.inertia, ch.g, ch.total_mass, f.heel, f.cop_end, f.ankle_height)
+        self._consts = (ch.mu, ch.beta, ch.inertia, ch.g, ch.total_mass, f.heel, f.cop_end, f.ankle_height,
+                        f.psi_quartic)
         self._ankle = self.dyn.ankle_actuated  # False with pointed feet: the compiled flow skips the ankle
         self.last: BVPResult | None = None  # the last human-like solution (warm start of the next)
         self._recorded: tuple[tuple[GaitSpec, bytes], Array] | None = None
@@ -785,7 +786,7 @@ class GaitSolver:
         qd = self.dyn.angles(W)
         foot = self.model.contact_foot
         clear = self.dyn.swing_ankle(q.T)[1] - foot.ankle_height
-        cop = cop_abscissa(t / T, foot.heel, foot.cop_end)  # identically 0 with pointed feet
+        cop = cop_abscissa(t / T, foot.heel, foot.cop_end, foot.psi_mid)  # identically 0 with pointed feet
         return Trajectory(t, q, qd, r, g5, g1, clear, np.asarray(cop))
 
     def checks(self, spec: GaitSpec, traj: Trajectory, feat: Features) -> list[Check]:

@@ -121,6 +121,16 @@ class Foot:
     cop_end: float = param(0.07, "L_f: ankle projection to the COP at the end of single support", "m",
                            0.0, 0.4)
     ankle_height: float = param(0.07, "l_y: height of the ankle joint above the sole", "m", 0.0, 0.3)
+    psi_mid: float = param(0.5, "psi(1/2): the fraction of its travel the COP has made at mid single "
+                           "support, eq. (16)'s fifth condition; 0.5 as printed (psi is then the cubic "
+                           "3s^2 - 2s^3), another value gives the quartic through the same end conditions "
+                           "(monotone within the bounds)", "", 0.3125, 0.6875)
+
+    @property
+    def psi_quartic(self) -> float:
+        """c in psi(s) = 3 s^2 - 2 s^3 + c s^2 (1 - s)^2, the quartic of eq. (16) with psi(1/2) = ``psi_mid``
+        (0 as printed)."""
+        return 16.0 * (self.psi_mid - 0.5)
 
 
 @dataclass(frozen=True)

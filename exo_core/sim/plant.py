@@ -64,7 +64,7 @@ from exo_core.dynamics.double_support import (
     joint_energy,
     solve_double_support,
 )
-from exo_core.dynamics.single_support import PSI_COEFFS, StanceDynamics
+from exo_core.dynamics.single_support import StanceDynamics, psi_coeffs
 from exo_core.gait.solver import SCUFF_DEPTH, BVPResult, GaitResult, GaitSolver
 from exo_core.model.biped import D_MATRIX, Array, Biped, Case, swap_legs, up
 from exo_core.sim import fastplant as fp
@@ -261,7 +261,8 @@ class Plant:
         self.compiled = compiled
         chain = self.dyn.chain
         self._mu = np.ascontiguousarray(chain.mu, dtype=float)
-        self._con = np.ascontiguousarray(np.vstack([chain.beta, chain.inertia, PSI_COEFFS]), dtype=float)
+        psi = psi_coeffs(solver.model.contact_foot.psi_mid)
+        self._con = np.ascontiguousarray(np.vstack([chain.beta, chain.inertia, psi]), dtype=float)
         self._C: dict[tuple[Leg, bool, bool], Array] = {}  # constraint rows per (stance, locked L, R)
         self._y = np.zeros(13)  # fastplant.run's state vector
         self._out = np.zeros(4)

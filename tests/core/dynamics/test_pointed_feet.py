@@ -243,7 +243,7 @@ def test_compiled_flow_matches_numpy() -> None:
     dyn, n, T = solver.dyn, solver.dyn.n, g.spec.step_duration
     assert not dyn.ankle_actuated
     ch = dyn.chain
-    c = (ch.mu, ch.beta, ch.inertia, ch.g, ch.total_mass, 0.0, 0.0, 0.0)
+    c = (ch.mu, ch.beta, ch.inertia, ch.g, ch.total_mass, 0.0, 0.0, 0.0, 0.0)
     _, p0, _ = solver.boundary(g.spec)
     N = solver.nsteps(T)
     with_law = fastflow.integrate(p0, g.bvp.w0, T, N, *c, True, True)

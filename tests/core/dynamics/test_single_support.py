@@ -15,11 +15,19 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from exo_core.common.errors import ExoError
 from exo_core.dynamics import fastflow
-from exo_core.dynamics.single_support import PSI_COEFFS, StanceDynamics, cop_abscissa, psi, swing_clearance
+from exo_core.dynamics.single_support import (
+    PSI_COEFFS,
+    StanceDynamics,
+    cop_abscissa,
+    psi,
+    psi_coeffs,
+    swing_clearance,
+)
 from exo_core.gait.solver import GaitSolver, GaitSpec
 from exo_core.model.biped import Biped, Case
-from exo_core.model.params import ModelParams
+from exo_core.model.params import Foot, ModelParams
 
 CASES = [Case.ALONE, Case.EXO]
 SPEC = GaitSpec(0.5, 0.45)
@@ -53,6 +61,27 @@ def test_psi_conditions() -> None:
     s = np.linspace(0, 1, 101)
     np.testing.assert_allclose(psi(s), 3 * s**2 - 2 * s**3, atol=1e-14)
     assert np.all(np.diff(psi(s)) > 0)  # monotone: the COP only moves forward
+
+
+@pytest.mark.parametrize("mid", [0.3125, 0.4, 0.6, 0.6875])
+def test_psi_mid_is_the_quartic_through_the_same_end_conditions(mid: float) -> None:
+    """Foot.psi_mid replaces the fifth condition psi(1/2) = 1/2: the quartic 3s^2 - 2s^3 + c s^2 (1-s)^2
+    with c = Foot.psi_quartic, monotone (the COP only moves forward) exactly within the parameter's bounds."""
+    h = 1e-6
+    a = psi_coeffs(mid)
+    assert float(psi(0.0, mid)) == pytest.approx(0.0, abs=1e-15)
+    assert float(psi(1.0, mid)) == pytest.approx(1.0, abs=1e-14)
+    assert float(psi(0.5, mid)) == pytest.approx(mid, abs=1e-14)
+    for s0 in (0.0, 1.0):
+        assert float((psi(s0 + h, mid) - psi(s0 - h, mid)) / (2 * h)) == pytest.approx(0.0, abs=1e-9)
+    c = Foot(psi_mid=mid).psi_quartic
+    np.testing.assert_allclose(a, [0, 0, 3 + c, -2 - 2 * c, c], atol=1e-12)
+    s = np.linspace(0, 1, 2001)
+    assert np.all(np.diff(psi(s, mid)) >= -1e-15)
+    beyond = 0.7 if mid > 0.5 else 0.3  # outside the bounds the COP runs backwards somewhere
+    assert np.any(np.diff(psi(s, beyond)) < 0)
+    with pytest.raises(ExoError, match="psi_mid"):
+        ModelParams(foot=Foot(psi_mid=beyond))
 
 
 def test_cop_abscissa_end_points() -> None:
@@ -204,12 +233,13 @@ def test_full_state_velocity_keeps_ankle_still() -> None:
 
 def consts(dyn: StanceDynamics) -> tuple:
     ch, f = dyn.chain, dyn.biped.model.foot
-    return (ch.mu, ch.beta, ch.inertia, ch.g, ch.total_mass, f.heel, f.cop_end, f.ankle_height)
+    return (ch.mu, ch.beta, ch.inertia, ch.g, ch.total_mass, f.heel, f.cop_end, f.ankle_height, f.psi_quartic)
 
 
+@pytest.mark.parametrize("mid", [0.5, 0.6875], ids=["psi-printed", "psi-quartic"])
 @pytest.mark.parametrize("case", CASES, ids=lambda c: c.value)
-def test_rk4_matches_dop853(case: Case) -> None:
-    solver = GaitSolver(ModelParams(), case)
+def test_rk4_matches_dop853(case: Case, mid: float) -> None:
+    solver = GaitSolver(ModelParams(foot=Foot(psi_mid=mid)), case)
     dyn = solver.dyn
     n = dyn.n
     _, p0, _ = solver.boundary(SPEC)

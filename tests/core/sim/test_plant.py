@@ -23,7 +23,7 @@ from exo_core.common.types import Leg
 from exo_core.devices.profiles import BrakeProfile
 from exo_core.gait.solver import GaitResult, GaitSolver, GaitSpec
 from exo_core.model.biped import Case
-from exo_core.model.params import ModelParams
+from exo_core.model.params import Foot, ModelParams
 from exo_core.sim.closed_loop import LoopConfig, simulate
 from exo_core.sim.plant import ImpulseMode, Plant, PlantConfig, PlantEventKind
 
@@ -67,6 +67,20 @@ def test_plant_retraces_the_planned_gait(case: Case) -> None:
         assert rec.brake_loss == 0.0
         assert rec.drift < 1e-6
     assert [r.stance for r in plant.steps] == [Leg.LEFT, Leg.RIGHT] * 3
+
+
+def test_plant_retraces_a_gait_with_another_cop_law() -> None:
+    """The plant's compiled COP law is the solver's for any Foot.psi_mid (the quartic reading of eq. 16)."""
+    solver = GaitSolver(ModelParams(foot=Foot(psi_mid=0.55)), Case.EXO)
+    plan = solver.solve(SPEC)
+    assert plan.success
+    assert plan.W_ss != pytest.approx(planned(Case.EXO)[1].W_ss, rel=1e-3)  # the law changes the gait
+    plant = Plant(solver, plan, PlantConfig(stand_time=0.0))
+    walk_with_paper_brakes(plant, 2)
+    assert plant.fallen is None
+    for rec in plant.steps:
+        assert rec.W_ss == pytest.approx(plan.W_ss, rel=1e-6)
+        assert rec.drift < 1e-6
 
 
 def test_locked_knee_keeps_its_angle_and_brake_torque_is_the_multiplier() -> None:
