@@ -218,11 +218,11 @@ def _line(r: dict[str, Any]) -> str:
 
 def _table(head: list[str], rows: dict[str, list[dict[str, Any]]], keys: tuple[str, ...]) -> None:
     """Per row, per key: median [min-max] over the runs."""
-    print("  ".join(f"{h:>20s}" for h in head))
+    print(f"{head[0]:>11s}" + "".join(f"{h:>22s}" for h in head[1:]))
     for label, runs in rows.items():
         cells = [[v for r in runs if (v := r.get(k)) is not None] for k in keys]
-        print(f"{label:>20s}  " + "  ".join(
-            f"{statistics.median(v):9.1f} [{min(v):.1f}-{max(v):.1f}]".rjust(20) if v else f"{'n/a':>20s}"
+        print(f"{label:>11s}" + "".join(
+            f"{statistics.median(v):.1f} [{min(v):.1f}-{max(v):.1f}]".rjust(22) if v else f"{'n/a':>22s}"
             for v in cells))
 
 

@@ -42,6 +42,7 @@ VERBS = (
     Verb("claims", "study", "check the paper's claims (runs the sweep and the headline points)"),
     Verb("readings", "readings",
          "the paper's ambiguous readings, alone and combined: which give its economy?"),
+    Verb("clearance", "readings", "the §3.3 swing clearance: why the ankle dips before touchdown"),
     Verb("breakeven", "design",
          "payload and exoskeleton mass at which the exoskeleton's economy crosses zero"),
     Verb("optimal-gait", "design",

@@ -20,7 +20,19 @@ from typing import Any
 from exo_cli.commands.study import ProgressBar, _workers
 from exo_cli.options import add_model_args, model_from_args
 from exo_core.common.config import json_value
+from exo_core.studies import clearance as cl
 from exo_core.studies import readings as rd
+
+CLEARANCE_DOC = """``exo clearance``: the §3.3 check "the swing leg moves over the ground" fails by 1-2 mm
+just before touchdown in every gait solved here. Why, and what would lift the foot.
+
+Solves both walkers at (0.5 m, 0.5 s) and (0.5 m, 0.45 s) for this project's reading and each variant of
+``exo_core.studies.clearance`` (the ψ law: psi(1/2) from 0.3125 to 0.6875; the boundary trunk angle: 0, -6,
+-10 deg), then prints per walker the energy, the deepest dip of the swing ankle below its ground height, and
+its vertical velocity at touchdown v(T) with the shins' and the thighs' terms: with both legs straight at T
+the clearance can hold only if v(T) <= 0 (the foot comes down onto the ground). ``--out DIR`` writes
+clearance.csv and clearance.json.
+"""
 
 
 def add_parsers(sub: Any) -> None:
@@ -42,6 +54,21 @@ def add_parsers(sub: Any) -> None:
     p.add_argument("--dask", metavar="ADDR", help="run on this Dask scheduler (tcp://HOST:PORT)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=cmd_readings)
+    c = sub.add_parser("clearance",
+                       help="the §3.3 swing clearance: why the ankle dips before touchdown",
+                       description=CLEARANCE_DOC, formatter_class=argparse.RawDescriptionHelpFormatter)
+    add_model_args(c)
+    c.add_argument("--variant", metavar="NAME", action="append",
+                   help="solve this variant only (repeatable; default all: " + ", ".join(cl.BY_NAME) + ")")
+    c.add_argument("--out", metavar="DIR", help="write clearance.csv, clearance.json; finished solves are "
+                   "kept in DIR/clearance.jsonl, so a rerun resumes")
+    c.add_argument("--restart", action="store_true",
+                   help="with --out: discard the solves kept there from other arguments")
+    c.add_argument("--json", action="store_true", help="print the rows as JSON")
+    c.add_argument("--workers", type=int, metavar="N", help="parallel processes (default: CPU count)")
+    c.add_argument("--dask", metavar="ADDR", help="run on this Dask scheduler (tcp://HOST:PORT)")
+    c.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    c.set_defaults(func=cmd_clearance)
 
 
 def _pct(v: float) -> str:
@@ -118,5 +145,38 @@ def cmd_readings(args: argparse.Namespace) -> int:
                 rd.effects(rows, T), by[("ours", T)]["economy"], Path(args.out) / "readings_tornado.png",
                 f"economy at ({rd.STEP_LENGTH:g} m, {T:g} s): each ambiguous reading alone",
                 rd.PAPER_ECONOMY))
+        print("wrote " + ", ".join(str(p) for p in written))
+    return 0
+
+
+def cmd_clearance(args: argparse.Namespace) -> int:
+    """``exo clearance``: 0 (the finding is printed, whether the clearance holds or not); 2 for bad input."""
+    model = model_from_args(args)
+    variants = [cl.variant(n) for n in args.variant] if args.variant else list(cl.VARIANTS)
+    bar = None if args.no_progress else ProgressBar("clearance")
+    rows = cl.run_clearance(model, variants=variants, workers=_workers(args), dask=args.dask, progress=bar,
+                            store_dir=args.out, restart=args.restart)
+    if args.json:
+        print(json.dumps([{k: json_value(r[k]) for k in cl.COLUMNS} for r in rows]))
+        return 0
+    print(f"at L = {rd.STEP_LENGTH:g} m; per walker: W (J per step), the swing ankle's deepest dip below its "
+          "ground height (mm; < 0: below), v(T) = the ankle's vertical velocity at touchdown (m/s; > 0: it "
+          "rises onto the ground, so it was below just before) = shins + thighs")
+    for r in rows:
+        line = f"  {r['variant']:>17} T = {r['T']:g} s: economy {_pct(r['economy'])}"
+        for w in ("alone", "exo"):
+            if not math.isfinite(r[f"{w}_v_T"]):
+                line += f"; {w} no gait"
+                continue
+            line += (f"; {w} W {r[f'{w}_W']:7.1f}, dip {1000 * r[f'{w}_dip']:+.2f}, "
+                     f"v(T) {r[f'{w}_v_T']:+.3f} = {r[f'{w}_v_shins']:+.3f} {r[f'{w}_v_thighs']:+.3f}")
+        print(line)
+    held = cl.holding(rows)
+    rising = sum(1 for r in rows for w in ("alone", "exo") if r[f"{w}_v_T"] > 0.0)
+    solved = sum(1 for r in rows for w in ("alone", "exo") if math.isfinite(r[f"{w}_v_T"]))
+    print(f"\nthe clearance holds for both walkers in {len(held)} of {len(rows)} rows; the ankle rises onto "
+          f"the ground (v(T) > 0) in {rising} of {solved} solved gaits")
+    if args.out:
+        written = cl.write_clearance(rows, args.out)
         print("wrote " + ", ".join(str(p) for p in written))
     return 0

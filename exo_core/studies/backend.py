@@ -447,3 +447,35 @@ class TaskStore:
     def __exit__(self, kind: type[BaseException] | None, exc: BaseException | None,
                  tb: TracebackType | None) -> None:
         self.close()
+
+
+def run_rows(tasks: list[Task], *, store_path: str | Path | None = None,
+             fingerprint: Mapping[str, Any] | None = None, restart: bool = False,
+             progress: Callable[[int, int], None] | None = None, backend: Backend | None = None,
+             workers: int | None = None, dask: Any = None) -> list[Any]:
+    """The results of ``tasks`` (plain JSON data, e.g. a study's rows), in their order: run on
+    :func:`run_on`'s backend, each kept in the :class:`TaskStore` at ``store_path`` (with ``fingerprint``)
+    as it finishes, so a rerun with the same fingerprint runs only the missing ones. ``progress(done,
+    total)`` after each."""
+    results: dict[str, Any] = {}
+    store = None
+    if store_path is not None:
+        store = TaskStore(store_path, fingerprint or {}, restart)
+        keys = {t.key for t in tasks}
+        results.update({k: v for k, v in store.done.items() if k in keys})
+
+    def done(task: Task, result: Any) -> list[Task]:
+        result = json.loads(json.dumps(result))  # the same plain data as read back from the file
+        if store is not None:
+            store.add(task.key, result)
+        results[task.key] = result
+        if progress is not None:
+            progress(len(results), len(tasks))
+        return []
+
+    try:
+        run_on([t for t in tasks if t.key not in results], done, backend=backend, workers=workers, dask=dask)
+    finally:
+        if store is not None:
+            store.close()
+    return [results[t.key] for t in tasks]

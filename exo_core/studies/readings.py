@@ -34,7 +34,7 @@ from typing import Any
 from exo_core.common.errors import ExoError
 from exo_core.gait.solver import GaitSpec, SolverOptions, compare
 from exo_core.model.params import ModelParams, PayloadPlacement
-from exo_core.studies.backend import Backend, Task, run_on
+from exo_core.studies.backend import Backend, Task, run_rows
 
 #: The paper's headline: ≈ 28 % less energy with the exoskeleton carrying 40 kg, at (0.5 m, 0.5 s).
 PAPER_ECONOMY = 0.28
@@ -179,37 +179,16 @@ def run_readings(model: ModelParams, options: SolverOptions | None = None, *,
     processes. With ``store_dir`` each finished task is appended to ``store_dir/readings.jsonl`` and a
     rerun with the same arguments solves only the missing ones (other arguments: an error unless
     ``restart``)."""
-    import json
-
     from exo_core.common.config import to_mapping
-    from exo_core.studies.backend import TaskStore
 
     todo = [check_reading(r) for r in (points if points is not None else readings())]
     tasks = [Task(f"{i}/{T:g}", solve_reading, (model, r, T, options)) for i, r in enumerate(todo)
              for T in durations]
-    results: dict[str, dict[str, Any]] = {}
-    store = None
-    if store_dir is not None:
-        fp = {"kind": "exo readings", "format": 1, "readings": todo, "durations": list(durations),
-              "model": to_mapping(model), "options": to_mapping(options or SolverOptions())}
-        store = TaskStore(Path(store_dir) / STORE_NAME, fp, restart)
-        results.update({k: v for k, v in store.done.items() if k in {t.key for t in tasks}})
-
-    def done(task: Task, row: dict[str, Any]) -> list[Task]:
-        row = json.loads(json.dumps(row))  # the same plain data as read back from the file
-        if store is not None:
-            store.add(task.key, row)
-        results[task.key] = row
-        if progress is not None:
-            progress(len(results), len(tasks))
-        return []
-
-    try:
-        run_on([t for t in tasks if t.key not in results], done, backend=backend, workers=workers, dask=dask)
-    finally:
-        if store is not None:
-            store.close()
-    return [results[t.key] for t in tasks]
+    fp = {"kind": "exo readings", "format": 1, "readings": todo, "durations": list(durations),
+          "model": to_mapping(model), "options": to_mapping(options or SolverOptions())}
+    return run_rows(tasks, store_path=None if store_dir is None else Path(store_dir) / STORE_NAME,
+                    fingerprint=fp, restart=restart, progress=progress, backend=backend, workers=workers,
+                    dask=dask)
 
 
 def _is(row: Mapping[str, Any], reading: Mapping[str, str]) -> bool:

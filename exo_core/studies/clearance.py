@@ -1,0 +1,204 @@
+"""Why the swing ankle dips below the ground just before touchdown, and what would lift it (issue 17).
+
+§3.3 calls a gait admissible only if "the swing leg moves over the ground for 0 < t < T". Every gait
+solved here fails that by 1-2 mm just before touchdown, under every reading of the paper
+(:mod:`exo_core.studies.readings`). :func:`touchdown` measures a solved gait's dip and how the swing
+ankle arrives. With both legs straight at T (the paper's boundary configurations, §3.1) and angles
+from the upward vertical, the swing ankle's vertical velocity at T is exactly::
+
+    v(T) = sin(alpha) [l_s (q1' + q4') + l_t (q2' + q3')]     sin(alpha) = L / (2 l)
+
+(q1, q2 the stance shin and thigh, q3, q4 the swing thigh and shin). The ankle is at its ground height at
+T, so it can have been above the ground just before only if v(T) <= 0: the foot must come *down* onto the
+ground. v(T) > 0 forces a dip, however small the tolerance. The BVP fixes the five angles at T and leaves
+every rate free, so nothing in the paper's statement of the problem keeps v(T) <= 0.
+
+:func:`run_clearance` solves both walkers under each :data:`VARIANTS` entry at (0.5 m, 0.5 s) and
+(0.5 m, 0.45 s) on the studies' task backend (all cores, Dask, resumable) and reports the dip, v(T) and
+its terms, and the energies::
+
+    rows = run_clearance(ModelParams())
+    holding(rows)                # the rows where the clearance holds for both walkers (none, here)
+
+The variants are the two remaining questions of issue 17, each labelled with what it is:
+
+* the COP law (``psi_mid``, :attr:`~exo_core.model.params.Foot.psi_mid`): eq. (16) is called a
+  polynomial "of fourth order", but its five conditions give the cubic 3s^2 - 2s^3. A genuine quartic
+  needs another fifth condition: psi(1/2) from 0.3125 to 0.6875 (the whole range in which the COP only
+  moves forward). The text gives no other value, so these are a *sensitivity*, not readings;
+* the boundary configuration (``trunk_angle``): legs straight and "the torso slightly inclined forward
+  (q5(0) = -3 deg)". The straight legs are stated; the lean's sign is a reading (``exo readings``), its
+  magnitude a *sensitivity*: upright, -6 and -10 deg.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+from exo_core.common.errors import ExoError
+from exo_core.gait.solver import GaitResult, GaitSpec, SolverOptions, compare
+from exo_core.model.params import ModelParams
+from exo_core.studies.backend import Backend, Task, run_rows
+from exo_core.studies.readings import DURATIONS, STEP_LENGTH
+
+STORE_NAME = "clearance.jsonl"
+
+
+@dataclass(frozen=True)
+class Variant:
+    """One change to this project's reading: ``field`` (``psi_mid`` or ``trunk_angle``) set to ``value``;
+    ``kind`` says what it is (``ours``, ``sensitivity``) and ``why`` where it comes from."""
+
+    name: str
+    field: str
+    value: float
+    kind: str
+    why: str
+
+
+_PSI = ("eq. (16) as a genuine quartic: psi(1/2) = {:g} instead of 1/2 (the text gives no other value; "
+        "within the range where the COP only moves forward)")
+_LEAN = "the boundary trunk angle's magnitude: {:g} deg instead of the printed -3 deg"
+
+#: This project's reading first, then the ψ law and the boundary trunk angle (see the module docstring).
+VARIANTS: tuple[Variant, ...] = (
+    Variant("ours", "psi_mid", 0.5, "ours", "docs/model.md: psi(1/2) = 1/2, trunk -3 deg, legs straight"),
+    *(Variant(f"psi_mid={v:g}", "psi_mid", v, "sensitivity", _PSI.format(v))
+      for v in (0.3125, 0.4, 0.6, 0.6875)),
+    *(Variant(f"trunk_angle={v:g}", "trunk_angle", v, "sensitivity", _LEAN.format(v))
+      for v in (0.0, -6.0, -10.0)),
+)
+BY_NAME = {v.name: v for v in VARIANTS}
+
+
+def variant(name: str) -> Variant:
+    """The variant called ``name``; ExoError (one sentence) for an unknown one."""
+    if name not in BY_NAME:
+        raise ExoError(f"unknown clearance variant {name!r} (variants: {', '.join(BY_NAME)}).")
+    return BY_NAME[name]
+
+
+def apply(model: ModelParams, v: Variant, T: float) -> tuple[ModelParams, GaitSpec]:
+    """The model and gait of a variant at (0.5 m, T)."""
+    spec = GaitSpec(STEP_LENGTH, T)
+    if v.field == "psi_mid":
+        return replace(model, foot=replace(model.foot, psi_mid=v.value)), spec
+    return model, replace(spec, trunk_angle=v.value)
+
+
+@dataclass(frozen=True)
+class Touchdown:
+    """How a solved gait's swing ankle reaches the ground: the deepest dip below its ground height
+    (``dip`` m, negative = below, at ``t_dip`` s: the vertex of the parabola through the lowest of the
+    solver's samples and its neighbours), how long it stays below (``below`` s), its vertical
+    velocity at T (``v_T`` m/s, > 0 = rising: a dip is forced) and that velocity's two terms, the shins'
+    ``l_s (q1' + q4')`` and the thighs' ``l_t (q2' + q3')`` times sin(alpha) (m/s), and the swing knee's
+    flexion rate at T (``knee_rate`` rad/s, < 0 = extending)."""
+
+    dip: float
+    t_dip: float
+    below: float
+    v_T: float
+    v_shins: float
+    v_thighs: float
+    knee_rate: float
+
+
+def touchdown(result: GaitResult, model: ModelParams) -> Touchdown | None:
+    """The touchdown of a solved gait (None without a trajectory)."""
+    tr = result.trajectory
+    if tr is None:
+        return None
+    c = tr.clearance
+    inner = c[1:-1]
+    k = int(inner.argmin()) + 1
+    dt = float(tr.t[1] - tr.t[0])
+    curv = c[k - 1] - 2.0 * c[k] + c[k + 1]  # the parabola through the lowest sample and its neighbours
+    dip, t_dip = float(c[k]), float(tr.t[k])
+    if curv > 0.0:
+        dip -= float((c[k - 1] - c[k + 1]) ** 2 / (8.0 * curv))
+        t_dip += float(dt * (c[k - 1] - c[k + 1]) / (2.0 * curv))
+    sin_a = result.spec.step_length / (2.0 * model.leg_length)
+    w = tr.qdot[-1]
+    ls, lt = model.human.shin.length, model.human.thigh.length
+    shins, thighs = sin_a * ls * (w[0] + w[3]), sin_a * lt * (w[1] + w[2])
+    return Touchdown(dip, t_dip, float((inner < 0.0).sum() * dt), shins + thighs, shins, thighs,
+                     float(w[2] - w[3]))
+
+
+def solve_variant(model: ModelParams, v: Variant, T: float, options: SolverOptions | None) -> dict[str, Any]:
+    """One row: the variant, T, the economy, and per walker W, W_ss, W_ds (J), whether it solved, and
+    its :class:`Touchdown` fields (``alone_v_T``, ...; NaN without a trajectory)."""
+    m, spec = apply(model, v, T)
+    c = compare(m, spec, options)
+    row: dict[str, Any] = {"variant": v.name, "kind": v.kind, "T": T, "economy": float(c.economy)}
+    for case, res in (("alone", c.alone), ("exo", c.exo)):
+        row[f"{case}_ok"] = bool(res.success)
+        for key in ("W_ss", "W_ds", "W"):
+            row[f"{case}_{key}"] = float(getattr(res, key))
+        td = touchdown(res, m)
+        for key in Touchdown.__dataclass_fields__:
+            row[f"{case}_{key}"] = math.nan if td is None else getattr(td, key)
+        row[f"{case}_message"] = "" if res.success else res.message
+    return row
+
+
+def run_clearance(model: ModelParams, options: SolverOptions | None = None, *,
+                  variants: Sequence[Variant] = VARIANTS, durations: Sequence[float] = DURATIONS,
+                  workers: int | None = None, dask: Any = None, backend: Backend | None = None,
+                  progress: Callable[[int, int], None] | None = None, store_dir: str | Path | None = None,
+                  restart: bool = False) -> list[dict[str, Any]]:
+    """Every variant at each T of ``durations``; rows in that order, one task each (see
+    :func:`exo_core.studies.backend.run_rows`; ``store_dir``: resumable, as ``run_readings``)."""
+    from exo_core.common.config import to_mapping
+
+    tasks = [Task(f"{v.name}/{T:g}", solve_variant, (model, v, T, options))
+             for v in variants for T in durations]
+    fp = {"kind": "exo clearance", "format": 1, "variants": [v.name for v in variants],
+          "durations": list(durations), "model": to_mapping(model),
+          "options": to_mapping(options or SolverOptions())}
+    return run_rows(tasks, store_path=None if store_dir is None else Path(store_dir) / STORE_NAME,
+                    fingerprint=fp, restart=restart, progress=progress, backend=backend, workers=workers,
+                    dask=dask)
+
+
+def holds(row: Mapping[str, Any], case: str) -> bool:
+    """The §3.3 clearance holds strictly (no dip at all) for ``case`` in ``row``."""
+    return bool(row[f"{case}_ok"]) and row[f"{case}_dip"] > 0.0
+
+
+def holding(rows: Sequence[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
+    """The rows where the clearance holds for both walkers."""
+    return [r for r in rows if holds(r, "alone") and holds(r, "exo")]
+
+
+COLUMNS = (["variant", "kind", "T", "economy"]
+           + [f"{w}_{k}" for w in ("alone", "exo")
+              for k in ("ok", "W_ss", "W_ds", "W", *Touchdown.__dataclass_fields__, "message")])
+
+
+def write_clearance(rows: Sequence[Mapping[str, Any]], out_dir: str | Path) -> tuple[Path, Path]:
+    """``clearance.csv`` and ``clearance.json`` in ``out_dir`` (created); NaN as empty / null."""
+    import csv
+    import json
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+
+    def clean(v: Any) -> Any:
+        return None if isinstance(v, float) and not math.isfinite(v) else v
+
+    with open(out / "clearance.csv", "w", newline="", encoding="utf-8") as f:
+        w = csv.DictWriter(f, fieldnames=COLUMNS)
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: "" if clean(r[k]) is None else r[k] for k in COLUMNS})
+    doc = {"variants": [{"name": v.name, "field": v.field, "value": v.value, "kind": v.kind, "why": v.why}
+                        for v in VARIANTS],
+           "rows": [{k: clean(r[k]) for k in COLUMNS} for r in rows]}
+    (out / "clearance.json").write_text(json.dumps(doc, indent=1), encoding="utf-8")
+    return out / "clearance.csv", out / "clearance.json"

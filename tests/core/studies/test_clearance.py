@@ -1,0 +1,78 @@
+"""The clearance study (exo_core.studies.clearance, ``exo clearance``): the touchdown velocity is the swing
+ankle's, a rising ankle forces the dip, each variant is the model it says, reruns resume, bad input is one
+line."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from exo_core.common.errors import ExoError
+from exo_core.gait.solver import GaitSolver, GaitSpec, compare
+from exo_core.model.biped import Case
+from exo_core.model.params import ModelParams
+from exo_core.studies import clearance as cl
+
+ROOT = Path(__file__).resolve().parents[3]
+
+
+@pytest.mark.parametrize("case", [Case.ALONE, Case.EXO], ids=lambda c: c.value)
+def test_touchdown_velocity_is_the_swing_ankles(case: Case) -> None:
+    """v(T) from the rates at T (both legs straight) equals the derivative of the sampled swing-ankle
+    height at T, and its two terms add up to it."""
+    m, spec = ModelParams(), GaitSpec(0.5, 0.5)
+    solver = GaitSolver(m, case)
+    res = solver.solve(spec)
+    td = cl.touchdown(res, m)
+    assert td is not None
+    dense = solver.trajectory(spec, res.bvp.w0, samples=100001)
+    t, c = dense.t, dense.clearance
+    h = t[-1] - t[-2]
+    slope = (3 * c[-1] - 4 * c[-2] + c[-3]) / (2 * h)  # second-order one-sided difference at T
+    assert td.v_T == pytest.approx(slope, rel=2e-3)
+    assert td.v_T == pytest.approx(td.v_shins + td.v_thighs, abs=1e-12)
+    assert abs(c[-1]) < 1e-9  # the ankle is at its ground height at T (the boundary configuration)
+    k = int(c[1:-1].argmin()) + 1
+    assert td.dip == pytest.approx(c[k], abs=1e-6)  # the 201 samples, interpolated, find the same dip
+    assert td.t_dip == pytest.approx(t[k], abs=5e-4)  # a fifth of the 2.5 ms sample spacing
+    assert td.knee_rate == pytest.approx(dense.qdot[-1, 2] - dense.qdot[-1, 3])
+
+
+def test_a_rising_ankle_forces_a_dip_and_each_variant_is_what_it_says(tmp_path: Path) -> None:
+    m = ModelParams()
+    picks = [cl.variant("ours"), cl.variant("psi_mid=0.4"), cl.variant("trunk_angle=-6")]
+    model, spec = cl.apply(m, picks[1], 0.5)
+    assert model.foot.psi_mid == 0.4 and spec == GaitSpec(0.5, 0.5)
+    model, spec = cl.apply(m, picks[2], 0.45)
+    assert model == m and spec == GaitSpec(0.5, 0.45, trunk_angle=-6.0)
+    rows = cl.run_clearance(m, variants=picks, durations=(0.5,), workers=1, store_dir=tmp_path)
+    assert [r["variant"] for r in rows] == ["ours", "psi_mid=0.4", "trunk_angle=-6"]
+    direct = compare(m, GaitSpec(0.5, 0.5))
+    assert rows[0]["economy"] == direct.economy and rows[0]["exo_W"] == direct.exo.W
+    for r in rows:
+        for w in ("alone", "exo"):
+            assert r[f"{w}_ok"]
+            assert r[f"{w}_v_T"] > 0.0 and r[f"{w}_dip"] < 0.0  # rising onto the ground: below just before
+            assert 0.9 * r["T"] < r[f"{w}_t_dip"] < r["T"] and 0.0 < r[f"{w}_below"] < 0.1 * r["T"]
+            assert not cl.holds(r, w)
+    assert cl.holding(rows) == []
+    seen: list[tuple[int, int]] = []
+    again = cl.run_clearance(m, variants=picks, durations=(0.5,), workers=1, store_dir=tmp_path,
+                             progress=lambda done, total: seen.append((done, total)))
+    assert seen == [] and [r["exo_W"] for r in again] == [r["exo_W"] for r in rows]
+    csv_path, json_path = cl.write_clearance(rows, tmp_path)
+    assert len(csv_path.read_text().splitlines()) == 4 and '"kind": "sensitivity"' in json_path.read_text()
+    assert all(math.isfinite(r["alone_v_T"]) for r in rows) and np.isfinite(rows[0]["economy"])
+
+
+def test_bad_variant_is_one_sentence() -> None:
+    with pytest.raises(ExoError, match=r"unknown clearance variant 'psi=1' \(variants: ours, psi_mid"):
+        cl.variant("psi=1")
+    p = subprocess.run([sys.executable, "-m", "exo_cli.main", "clearance", "--variant", "lean"],
+                       capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert p.returncode == 2 and len(p.stderr.strip().splitlines()) == 1 and "'lean'" in p.stderr
