@@ -128,8 +128,11 @@ def cmd_readings(args: argparse.Namespace) -> int:
                    f"{_pct(ours['economy']).strip()}" if hits else
                    f"not reproduced under any combination; the closest: {rd.label(best)} "
                    f"({_pct(best['economy']).strip()})")
+        rising = sum(1 for r in rows for w in ("alone", "exo") if r[f"{w}_v_T"] > 0.0)
+        solved = sum(1 for r in rows for w in ("alone", "exo") if math.isfinite(r[f"{w}_v_T"]))
         print(f"\nverdict: {verdict}. The §3.3 clearance holds for both walkers in {len(clear)} of "
-              f"{len(rows)} solves.")
+              f"{len(rows)} solves; the swing ankle rises onto the ground at touchdown in {rising} of "
+              f"{solved} single supports solved (exo clearance: why that forces the dip).")
     else:
         for r in rows:
             print(f"  T = {r['T']:g} s: economy {_pct(r['economy'])}; alone W {r['alone_W']:.1f} J "
@@ -175,7 +178,7 @@ def cmd_clearance(args: argparse.Namespace) -> int:
     rising = sum(1 for r in rows for w in ("alone", "exo") if r[f"{w}_v_T"] > 0.0)
     solved = sum(1 for r in rows for w in ("alone", "exo") if math.isfinite(r[f"{w}_v_T"]))
     print(f"\nthe clearance holds for both walkers in {len(held)} of {len(rows)} rows; the ankle rises onto "
-          f"the ground (v(T) > 0) in {rising} of {solved} solved gaits")
+          f"the ground (v(T) > 0) in {rising} of {solved} single supports solved")
     if args.out:
         written = cl.write_clearance(rows, args.out)
         print("wrote " + ", ".join(str(p) for p in written))

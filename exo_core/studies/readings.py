@@ -141,7 +141,10 @@ def _check(res: Any, name: str) -> Any:
 def solve_reading(model: ModelParams, reading: Reading, T: float,
                   options: SolverOptions | None) -> dict[str, Any]:
     """One row: the reading, T, both walkers' W_ss, W_ds, W (J per step), the economy, and the checks
-    that matter here (the exoskeleton's W_ss above the biped's; each walker's swing clearance)."""
+    that matter here (the exoskeleton's W_ss above the biped's; each walker's swing clearance, and its
+    swing ankle's vertical velocity at touchdown ``v_T``: :func:`exo_core.studies.clearance.touchdown`)."""
+    from exo_core.studies.clearance import touchdown  # (clearance builds on this module's constants)
+
     m, spec = apply(model, reading, T)
     c = compare(m, spec, options)
     row: dict[str, Any] = {**reading, "T": T}
@@ -152,6 +155,8 @@ def solve_reading(model: ModelParams, reading: Reading, T: float,
         clearance = _check(res, "min swing-foot clearance")
         row[f"{case}_clearance"] = None if clearance is None else bool(clearance.passed)
         row[f"{case}_clearance_min"] = float("nan") if clearance is None else float(clearance.value)  # m
+        td = touchdown(res, m)  # the swing ankle's vertical velocity at T (> 0: a dip is forced)
+        row[f"{case}_v_T"] = float("nan") if td is None else td.v_T  # m/s
         row[f"{case}_message"] = "" if res.success else res.message
     row["economy"] = float(c.economy)
     row["W_ss_exo_above_alone"] = bool(row["exo_W_ss"] > row["alone_W_ss"]) if c.alone.success \
@@ -240,7 +245,7 @@ def label(row: Mapping[str, Any]) -> str:
 
 COLUMNS = ([c.name for c in CHOICES] + ["T", "economy"]
            + [f"{w}_{k}" for w in ("alone", "exo") for k in ("ok", "W_ss", "W_ds", "W", "clearance",
-                                                               "clearance_min", "message")]
+                                                               "clearance_min", "v_T", "message")]
            + ["W_ss_exo_above_alone"])
 
 
