@@ -27,9 +27,10 @@ CLEARANCE_DOC = """``exo clearance``: the §3.3 check "the swing leg moves over 
 just before touchdown in every gait solved here. Why, and what would lift the foot.
 
 Solves both walkers at (0.5 m, 0.5 s) and (0.5 m, 0.45 s) for this project's reading and each variant of
-``exo_core.studies.clearance`` (the ψ law: psi(1/2) from 0.3125 to 0.6875; the boundary trunk angle: 0, -6,
--10 deg), then prints per walker the energy, the deepest dip of the swing ankle below its ground height, and
-its vertical velocity at touchdown v(T) with the shins' and the thighs' terms: with both legs straight at T
+``exo_core.studies.clearance``: the ψ law (psi(1/2) from 0.3125 to 0.6875), the boundary trunk angle (0,
+-6, -10 deg) and, another model, both knees bent 5-15 deg at the boundaries (the biped alone only). It
+prints per walker the energy, the deepest dip of the swing ankle below its ground height, and its
+vertical velocity at touchdown v(T) with the shins' and the thighs' terms: with both legs straight at T
 the clearance can hold only if v(T) <= 0 (the foot comes down onto the ground). ``--out DIR`` writes
 clearance.csv and clearance.json.
 """
@@ -166,10 +167,11 @@ def cmd_clearance(args: argparse.Namespace) -> int:
           "ground height (mm; < 0: below), v(T) = the ankle's vertical velocity at touchdown (m/s; > 0: it "
           "rises onto the ground, so it was below just before) = shins + thighs")
     for r in rows:
-        line = f"  {r['variant']:>17} T = {r['T']:g} s: economy {_pct(r['economy'])}"
+        economy = "    n/a" if r["exo_message"] == cl.NO_EXO else _pct(r["economy"])
+        line = f"  {r['variant']:>17} T = {r['T']:g} s: economy {economy}"
         for w in ("alone", "exo"):
             if not math.isfinite(r[f"{w}_v_T"]):
-                line += f"; {w} no gait"
+                line += f"; {w} " + ("not this model" if r[f"{w}_message"] == cl.NO_EXO else "no gait")
                 continue
             line += (f"; {w} W {r[f'{w}_W']:7.1f}, dip {1000 * r[f'{w}_dip']:+.2f}, "
                      f"v(T) {r[f'{w}_v_T']:+.3f} = {r[f'{w}_v_shins']:+.3f} {r[f'{w}_v_thighs']:+.3f}")
@@ -177,8 +179,10 @@ def cmd_clearance(args: argparse.Namespace) -> int:
     held = cl.holding(rows)
     rising = sum(1 for r in rows for w in ("alone", "exo") if r[f"{w}_v_T"] > 0.0)
     solved = sum(1 for r in rows for w in ("alone", "exo") if math.isfinite(r[f"{w}_v_T"]))
-    print(f"\nthe clearance holds for both walkers in {len(held)} of {len(rows)} rows; the ankle rises onto "
-          f"the ground (v(T) > 0) in {rising} of {solved} single supports solved")
+    alone = [f"{r['variant']} at {r['T']:g} s (W {r['alone_W']:.1f} J)" for r in rows if cl.holds(r, "alone")]
+    print(f"\nthe clearance holds for both walkers in {len(held)} of {len(rows)} rows, for the biped alone "
+          f"in {len(alone)}{': ' + ', '.join(alone) if alone else ''}; the ankle rises onto the ground "
+          f"(v(T) > 0) in {rising} of {solved} single supports solved")
     if args.out:
         written = cl.write_clearance(rows, args.out)
         print("wrote " + ", ".join(str(p) for p in written))

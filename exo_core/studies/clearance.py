@@ -28,7 +28,9 @@ The variants are the two remaining questions of issue 17, each labelled with wha
   moves forward). The text gives no other value, so these are a *sensitivity*, not readings;
 * the boundary configuration (``trunk_angle``): legs straight and "the torso slightly inclined forward
   (q5(0) = -3 deg)". The straight legs are stated; the lean's sign is a reading (``exo readings``), its
-  magnitude a *sensitivity*: upright, -6 and -10 deg.
+  magnitude a *sensitivity*: upright, -6 and -10 deg;
+* and, as *another model* than the paper's, what would lift the foot (``knee_flexion``): both knees bent
+  5, 10 or 15 deg at both boundary configurations (:class:`BentKneeSolver`), for the biped alone only.
 """
 
 from __future__ import annotations
@@ -39,13 +41,17 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from exo_core.common.errors import ExoError
-from exo_core.gait.solver import GaitResult, GaitSpec, SolverOptions, compare
+from exo_core.gait.solver import GaitResult, GaitSolver, GaitSpec, SolverOptions, compare
+from exo_core.model.biped import Array, Case
 from exo_core.model.params import ModelParams
 from exo_core.studies.backend import Backend, Task, run_rows
 from exo_core.studies.readings import DURATIONS, STEP_LENGTH
 
 STORE_NAME = "clearance.jsonl"
+NO_EXO = "not solved: the exoskeleton's stance knee is locked straight (eq. 14); a bent one is another model"
 
 
 @dataclass(frozen=True)
@@ -63,6 +69,10 @@ class Variant:
 _PSI = ("eq. (16) as a genuine quartic: psi(1/2) = {:g} instead of 1/2 (the text gives no other value; "
         "within the range where the COP only moves forward)")
 _LEAN = "the boundary trunk angle's magnitude: {:g} deg instead of the printed -3 deg"
+_KNEE = ("both knees flexed {:g} deg at both boundary configurations instead of straight (§3.1 says "
+         "straightened; a human knee is almost extended at heel contact and flexes 15-20 deg by the end of "
+         "the contact phase: podiapaedia.org, 'Angular kinematics of gait'): the biped alone only, the "
+         "exoskeleton's knee is locked straight (eq. 14)")
 
 #: This project's reading first, then the ψ law and the boundary trunk angle (see the module docstring).
 VARIANTS: tuple[Variant, ...] = (
@@ -71,6 +81,8 @@ VARIANTS: tuple[Variant, ...] = (
       for v in (0.3125, 0.4, 0.6, 0.6875)),
     *(Variant(f"trunk_angle={v:g}", "trunk_angle", v, "sensitivity", _LEAN.format(v))
       for v in (0.0, -6.0, -10.0)),
+    *(Variant(f"knee_flexion={v:g}", "knee_flexion", v, "other model", _KNEE.format(v))
+      for v in (5.0, 10.0, 15.0)),
 )
 BY_NAME = {v.name: v for v in VARIANTS}
 
@@ -83,21 +95,50 @@ def variant(name: str) -> Variant:
 
 
 def apply(model: ModelParams, v: Variant, T: float) -> tuple[ModelParams, GaitSpec]:
-    """The model and gait of a variant at (0.5 m, T)."""
+    """The model and gait of a variant at (0.5 m, T) (a knee flexion changes neither: the solver)."""
     spec = GaitSpec(STEP_LENGTH, T)
     if v.field == "psi_mid":
         return replace(model, foot=replace(model.foot, psi_mid=v.value)), spec
-    return model, replace(spec, trunk_angle=v.value)
+    if v.field == "trunk_angle":
+        return model, replace(spec, trunk_angle=v.value)
+    return model, spec
+
+
+class BentKneeSolver(GaitSolver):
+    """The biped alone with both knees flexed ``knee_flexion`` rad at both boundary configurations (the
+    paper's: 0, straight), the legs' hip-ankle lines at +-alpha_e, sin(alpha_e) = L / (2 l_e), l_e the
+    hip-ankle distance of the bent leg: another boundary configuration than §3.1's, for the biped alone
+    only (with the exoskeleton a bent stance knee would be locked bent, another model than eq. 14's)."""
+
+    def __init__(self, model: ModelParams, knee_flexion: float, options: SolverOptions | None = None) -> None:
+        super().__init__(model, Case.ALONE, options)
+        self.knee_flexion = knee_flexion
+
+    def boundary(self, spec: GaitSpec, start: Array | None = None) -> tuple[Array, Array, Array]:
+        """(q(0), p(0), p(T)) with both knees at ``knee_flexion`` (``start``: as GaitSolver's)."""
+        if start is not None or self.knee_flexion == 0.0:
+            return super().boundary(spec, start)
+        k, ls, lt = self.knee_flexion, self.model.human.shin.length, self.model.human.thigh.length
+        le = math.sqrt(ls * ls + lt * lt + 2.0 * ls * lt * math.cos(k))
+        a = math.asin(spec.step_length / (2.0 * le))
+        bs = math.asin(lt * math.sin(k) / le)  # the shin's angle to the hip-ankle line (law of sines)
+        bt = k - bs  # the thigh's
+        tr = math.radians(spec.trunk_angle)
+        q0 = np.array([a - bs, a + bt, -a + bt, -a - bs, tr])
+        qT = np.array([-a - bs, -a + bt, a + bt, a - bs, tr])
+        return q0, q0.copy(), qT
 
 
 @dataclass(frozen=True)
 class Touchdown:
     """How a solved gait's swing ankle reaches the ground: the deepest dip below its ground height
     (``dip`` m, negative = below, at ``t_dip`` s: the vertex of the parabola through the lowest of the
-    solver's samples and its neighbours), how long it stays below (``below`` s), its vertical
-    velocity at T (``v_T`` m/s, > 0 = rising: a dip is forced) and that velocity's two terms, the shins'
-    ``l_s (q1' + q4')`` and the thighs' ``l_t (q2' + q3')`` times sin(alpha) (m/s), and the swing knee's
-    flexion rate at T (``knee_rate`` rad/s, < 0 = extending)."""
+    solver's samples and its neighbours when it lies between them, else that sample; > 0 for a foot that
+    clears the ground: its lowest inner sample, next to t = 0 or T), how long it stays
+    below (``below`` s), its vertical velocity at T (``v_T`` m/s, > 0 = rising: a dip is forced) and that
+    velocity's two terms, the shins' and the thighs' (m/s; with straight legs sin(alpha) l_s (q1' + q4')
+    and sin(alpha) l_t (q2' + q3')), and the swing knee's flexion rate at T (``knee_rate`` rad/s, < 0 =
+    extending)."""
 
     dip: float
     t_dip: float
@@ -119,13 +160,13 @@ def touchdown(result: GaitResult, model: ModelParams) -> Touchdown | None:
     dt = float(tr.t[1] - tr.t[0])
     curv = c[k - 1] - 2.0 * c[k] + c[k + 1]  # the parabola through the lowest sample and its neighbours
     dip, t_dip = float(c[k]), float(tr.t[k])
-    if curv > 0.0:
+    if curv > 0.0 and abs(c[k - 1] - c[k + 1]) <= 2.0 * curv:  # its vertex between the neighbours
         dip -= float((c[k - 1] - c[k + 1]) ** 2 / (8.0 * curv))
         t_dip += float(dt * (c[k - 1] - c[k + 1]) / (2.0 * curv))
-    sin_a = result.spec.step_length / (2.0 * model.leg_length)
-    w = tr.qdot[-1]
+    q, w = tr.q[-1], tr.qdot[-1]
     ls, lt = model.human.shin.length, model.human.thigh.length
-    shins, thighs = sin_a * ls * (w[0] + w[3]), sin_a * lt * (w[1] + w[2])
+    shins = ls * (math.sin(q[3]) * w[3] - math.sin(q[0]) * w[0])  # legs straight: sin(alpha) l_s (q1 + q4)
+    thighs = lt * (math.sin(q[2]) * w[2] - math.sin(q[1]) * w[1])
     return Touchdown(dip, t_dip, float((inner < 0.0).sum() * dt), shins + thighs, shins, thighs,
                      float(w[2] - w[3]))
 
@@ -134,9 +175,19 @@ def solve_variant(model: ModelParams, v: Variant, T: float, options: SolverOptio
     """One row: the variant, T, the economy, and per walker W, W_ss, W_ds (J), whether it solved, and
     its :class:`Touchdown` fields (``alone_v_T``, ...; NaN without a trajectory)."""
     m, spec = apply(model, v, T)
-    c = compare(m, spec, options)
-    row: dict[str, Any] = {"variant": v.name, "kind": v.kind, "T": T, "economy": float(c.economy)}
-    for case, res in (("alone", c.alone), ("exo", c.exo)):
+    results: dict[str, GaitResult | None]
+    if v.field == "knee_flexion":  # the biped alone only (see BentKneeSolver)
+        alone = BentKneeSolver(m, math.radians(v.value), options).solve(spec)
+        results, economy = {"alone": alone, "exo": None}, math.nan
+    else:
+        c = compare(m, spec, options)
+        results, economy = {"alone": c.alone, "exo": c.exo}, float(c.economy)
+    row: dict[str, Any] = {"variant": v.name, "kind": v.kind, "T": T, "economy": economy}
+    for case, res in results.items():
+        if res is None:
+            nan = {f"{case}_{k}": math.nan for k in ("W_ss", "W_ds", "W", *Touchdown.__dataclass_fields__)}
+            row.update({f"{case}_ok": False, f"{case}_message": NO_EXO, **nan})
+            continue
         row[f"{case}_ok"] = bool(res.success)
         for key in ("W_ss", "W_ds", "W"):
             row[f"{case}_{key}"] = float(getattr(res, key))
