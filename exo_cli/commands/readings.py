@@ -76,6 +76,11 @@ def _pct(v: float) -> str:
     return f"{100 * v:5.1f} %" if math.isfinite(v) else "  no gait"
 
 
+def _j(e: dict[str, Any], key: str) -> str:
+    vals = [e[f"{w}_{key}"] for w in ("alone", "exo")]
+    return "/".join(f"{v:6.1f}" if math.isfinite(v) else "     -" for v in vals)
+
+
 def _mark(reproduced: bool | None) -> str:
     return "yes" if reproduced else "?" if reproduced is None else "no"
 
@@ -104,8 +109,11 @@ def cmd_readings(args: argparse.Namespace) -> int:
         ours, T2 = by[("ours", T)], rd.DURATIONS[1]
         print(f"\nours: {_pct(ours['economy'])} at {T:g} s, {_pct(by[('ours', T2)]['economy'])} at "
               f"{T2:g} s; one choice changed, the others ours (at {T:g} s):")
+        print(f"  {'':>14}   {'':<11} economy  W_ss alone/exo  W_ds alone/exo (J; ours "
+              f"{_j(ours, 'W_ss').strip()}, {_j(ours, 'W_ds').strip()})")
         for e in rd.effects(rows, T):
-            print(f"  {e['choice']:>14} = {e['level']:<11} {_pct(e['economy'])}  ({e['why']})")
+            print(f"  {e['choice']:>14} = {e['level']:<11} {_pct(e['economy'])}  {_j(e, 'W_ss')}  "
+                  f"{_j(e, 'W_ds')}  ({e['why']})")
         hits = rd.near(rows, T)
         print(f"\nwithin 2 points of {100 * rd.PAPER_ECONOMY:.0f} % at {T:g} s: {len(hits)} of "
               f"{len(rows) // len(rd.DURATIONS)} readings (clearance alone/exo in mm, > 0: above ground)")
@@ -146,8 +154,8 @@ def cmd_readings(args: argparse.Namespace) -> int:
             from exo_core.studies.figures import fig_readings_tornado
 
             written.append(fig_readings_tornado(
-                rd.effects(rows, T), by[("ours", T)]["economy"], Path(args.out) / "readings_tornado.png",
-                f"economy at ({rd.STEP_LENGTH:g} m, {T:g} s): each ambiguous reading alone",
+                rd.effects(rows, T), by[("ours", T)], Path(args.out) / "readings_tornado.png",
+                f"at ({rd.STEP_LENGTH:g} m, {T:g} s): each ambiguous reading alone, the others ours",
                 rd.PAPER_ECONOMY))
         print("wrote " + ", ".join(str(p) for p in written))
     return 0

@@ -11,7 +11,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -225,26 +225,34 @@ def fig_campaign_grid(summary: Sequence[dict[str, Any]], delays: Sequence[float]
     return _save(fig, path)
 
 
-def fig_readings_tornado(effects: Sequence[dict[str, Any]], base: float, path: Path, title: str,
+def fig_readings_tornado(effects: Sequence[dict[str, Any]], ours: Mapping[str, Any], path: Path, title: str,
                          target: float | None = None) -> Path:
-    """A tornado chart: the economy under each choice's other readings alone (``effects`` of
-    :func:`exo_core.studies.readings.effects`) as bars from ours (``base``), largest first; ``target``:
-    a reference line (the paper's figure). Readings without a gait are listed at zero, marked."""
+    """Tornado charts, one panel per quantity: the economy and each walker's W_ss and W_ds under each
+    choice's other readings alone (``effects`` of :func:`exo_core.studies.readings.effects`) as bars from
+    ours (``ours``: our reading's row), in one order for all panels (largest economy change first);
+    ``target``: the paper's economy, a reference line. Readings without a gait are marked."""
     plt = _pyplot()
     rows = sorted(effects, key=lambda e: -abs(e["d_economy"]) if math.isfinite(e["d_economy"]) else 1.0)
-    fig, ax = plt.subplots(figsize=(7.0, 0.45 * len(rows) + 1.2))
-    for i, e in enumerate(reversed(rows)):
-        d = e["d_economy"]
-        if math.isfinite(d):
-            ax.barh(i, 100 * d, left=100 * base, color="tab:red" if d < 0 else "tab:blue")
-        else:
-            ax.text(100 * base, i, "  no gait", va="center", fontsize=8)
-    ax.set_yticks(range(len(rows)), [f"{e['choice']} = {e['level']}" for e in reversed(rows)], fontsize=8)
-    ax.axvline(100 * base, color="k", lw=1, label=f"ours {100 * base:.1f} %")
-    if target is not None:
-        ax.axvline(100 * target, color="tab:green", ls="--", lw=1, label=f"paper {100 * target:.0f} %")
-    ax.set_xlabel("economy (%): one choice changed, the others ours")
-    ax.set_title(title, fontsize=9)
-    ax.legend(fontsize=8, loc="lower right")
+    panels = (("economy", "economy (%)", 100.0), ("alone_W_ss", "W_ss alone (J)", 1.0),
+              ("exo_W_ss", "W_ss exo (J)", 1.0), ("alone_W_ds", "W_ds alone (J)", 1.0),
+              ("exo_W_ds", "W_ds exo (J)", 1.0))
+    fig, axes = plt.subplots(1, len(panels), figsize=(15.0, 0.45 * len(rows) + 1.5), sharey=True)
+    for ax, (key, label, scale) in zip(axes, panels, strict=True):
+        base = scale * float(ours[key])
+        for i, e in enumerate(reversed(rows)):
+            d = e[f"d_{key}"]
+            if math.isfinite(d):
+                ax.barh(i, scale * d, left=base, color="tab:red" if d < 0 else "tab:blue")
+            else:
+                ax.text(base, i, "  no gait", va="center", fontsize=7)
+        ax.axvline(base, color="k", lw=1, label=f"ours {base:.1f}")
+        if key == "economy" and target is not None:
+            ax.axvline(100 * target, color="tab:green", ls="--", lw=1, label=f"paper {100 * target:.0f} %")
+        ax.set_xlabel(label, fontsize=8)
+        ax.tick_params(labelsize=7)
+        ax.legend(fontsize=7, loc="best")
+    names = [f"{e['choice']} = {e['level']}" for e in reversed(rows)]
+    axes[0].set_yticks(range(len(rows)), names, fontsize=8)
+    fig.suptitle(title, fontsize=9)
     fig.tight_layout()  # the choices' labels inside the figure
     return _save(fig, path)

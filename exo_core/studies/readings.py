@@ -200,9 +200,13 @@ def _is(row: Mapping[str, Any], reading: Mapping[str, str]) -> bool:
     return all(row[k] == v for k, v in reading.items())
 
 
+#: The energies (J per step) :func:`effects` compares, per walker.
+ENERGIES = tuple(f"{w}_{k}" for w in ("alone", "exo") for k in ("W", "W_ss", "W_ds"))
+
+
 def effects(rows: Sequence[Mapping[str, Any]], T: float) -> list[dict[str, Any]]:
-    """One-at-a-time: each choice's other levels with every other choice at ours, against ours at T
-    (economy and both walkers' W, their differences)."""
+    """One-at-a-time: each choice's other levels with every other choice at ours, against ours at T: the
+    economy and each walker's W, W_ss and W_ds (:data:`ENERGIES`), with their differences (``d_...``)."""
     base = default_reading()
     at = [r for r in rows if math.isclose(r["T"], T)]
     ref = next((r for r in at if _is(r, base)), None)
@@ -214,10 +218,11 @@ def effects(rows: Sequence[Mapping[str, Any]], T: float) -> list[dict[str, Any]]
             row = next((r for r in at if _is(r, {**base, c.name: level})), None)
             if row is None:
                 continue
-            out.append({"choice": c.name, "level": level, "economy": row["economy"],
-                        "d_economy": row["economy"] - ref["economy"],
-                        "d_alone_W": row["alone_W"] - ref["alone_W"], "d_exo_W": row["exo_W"] - ref["exo_W"],
-                        "why": c.why[level]})
+            e = {"choice": c.name, "level": level, "economy": row["economy"],
+                 "d_economy": row["economy"] - ref["economy"], "why": c.why[level]}
+            for key in ENERGIES:
+                e[key], e[f"d_{key}"] = row[key], row[key] - ref[key]
+            out.append(e)
     return out
 
 

@@ -66,6 +66,12 @@ def test_rows_are_the_solvers_results_and_the_summaries_pick_them(tmp_path: Path
     (effect,) = rd.effects(rows, 0.5)
     assert (effect["choice"], effect["level"]) == ("payload", "hip")
     assert effect["d_economy"] == rows[1]["economy"] - rows[0]["economy"]
+    for key in rd.ENERGIES:  # each walker's W, W_ss and W_ds, against ours
+        assert effect[key] == rows[1][key] and effect[f"d_{key}"] == rows[1][key] - rows[0][key]
+    from exo_core.studies.figures import fig_readings_tornado
+
+    png = fig_readings_tornado([effect], rows[0], tmp_path / "tornado.png", "test", rd.PAPER_ECONOMY)
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     target = rows[1]["economy"]
     assert rd.near(rows, 0.5, target=target, within=1e-9) == [rows[1]]
     assert rd.closest(rows, 0.5, target=rows[0]["economy"]) is rows[0]
