@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -90,15 +91,25 @@ def _dip(row: dict[str, Any]) -> str:
     return "/".join(f"{1000 * v:.1f}" if math.isfinite(v) else "-" for v in vals)
 
 
+def _rows(args: argparse.Namespace, name: str, run: Callable[..., list[dict[str, Any]]], model: Any,
+          columns: Sequence[str], **which: Any) -> list[dict[str, Any]] | None:
+    """The study's rows (``run`` on the backend the options ask for, resumable into ``--out``); None
+    once they are printed as JSON (``--json``)."""
+    bar = None if args.no_progress else ProgressBar(name)
+    rows = run(model, workers=_workers(args), dask=args.dask, progress=bar, store_dir=args.out,
+               restart=args.restart, **which)
+    if args.json:
+        print(json.dumps([{k: json_value(r[k]) for k in columns} for r in rows]))
+        return None
+    return rows
+
+
 def cmd_readings(args: argparse.Namespace) -> int:
     """``exo readings``: 0 (the verdict is printed, reproduced or not); 2 for bad input."""
     model = model_from_args(args)
     points = [rd.parse_reading(args.reading)] if args.reading else None
-    bar = None if args.no_progress else ProgressBar("readings")
-    rows = rd.run_readings(model, points=points, workers=_workers(args), dask=args.dask, progress=bar,
-                           store_dir=args.out, restart=args.restart)
-    if args.json:
-        print(json.dumps([{k: json_value(r[k]) for k in rd.COLUMNS} for r in rows]))
+    rows = _rows(args, "readings", rd.run_readings, model, rd.COLUMNS, points=points)
+    if rows is None:
         return 0
     T = rd.DURATIONS[0]
     by = {(rd.label(r), r["T"]): r for r in rows}
@@ -163,13 +174,9 @@ def cmd_readings(args: argparse.Namespace) -> int:
 
 def cmd_clearance(args: argparse.Namespace) -> int:
     """``exo clearance``: 0 (the finding is printed, whether the clearance holds or not); 2 for bad input."""
-    model = model_from_args(args)
     variants = [cl.variant(n) for n in args.variant] if args.variant else list(cl.VARIANTS)
-    bar = None if args.no_progress else ProgressBar("clearance")
-    rows = cl.run_clearance(model, variants=variants, workers=_workers(args), dask=args.dask, progress=bar,
-                            store_dir=args.out, restart=args.restart)
-    if args.json:
-        print(json.dumps([{k: json_value(r[k]) for k in cl.COLUMNS} for r in rows]))
+    rows = _rows(args, "clearance", cl.run_clearance, model_from_args(args), cl.COLUMNS, variants=variants)
+    if rows is None:
         return 0
     print(f"at L = {rd.STEP_LENGTH:g} m; per walker: W (J per step), the swing ankle's deepest dip below its "
           "ground height (mm; < 0: below), v(T) = the ankle's vertical velocity at touchdown (m/s; > 0: it "

@@ -48,7 +48,7 @@ from exo_core.gait.solver import GaitResult, GaitSolver, GaitSpec, SolverOptions
 from exo_core.model.biped import Array, Case
 from exo_core.model.params import ModelParams
 from exo_core.studies.backend import Backend, Task, run_rows
-from exo_core.studies.readings import DURATIONS, STEP_LENGTH
+from exo_core.studies.readings import DURATIONS, STEP_LENGTH, write_rows
 
 STORE_NAME = "clearance.jsonl"
 NO_EXO = "not solved: the exoskeleton's stance knee is locked straight (eq. 14); a bent one is another model"
@@ -233,23 +233,7 @@ COLUMNS = (["variant", "kind", "T", "economy"]
 
 
 def write_clearance(rows: Sequence[Mapping[str, Any]], out_dir: str | Path) -> tuple[Path, Path]:
-    """``clearance.csv`` and ``clearance.json`` in ``out_dir`` (created); NaN as empty / null."""
-    import csv
-    import json
-
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-
-    def clean(v: Any) -> Any:
-        return None if isinstance(v, float) and not math.isfinite(v) else v
-
-    with open(out / "clearance.csv", "w", newline="", encoding="utf-8") as f:
-        w = csv.DictWriter(f, fieldnames=COLUMNS)
-        w.writeheader()
-        for r in rows:
-            w.writerow({k: "" if clean(r[k]) is None else r[k] for k in COLUMNS})
-    doc = {"variants": [{"name": v.name, "field": v.field, "value": v.value, "kind": v.kind, "why": v.why}
-                        for v in VARIANTS],
-           "rows": [{k: clean(r[k]) for k in COLUMNS} for r in rows]}
-    (out / "clearance.json").write_text(json.dumps(doc, indent=1), encoding="utf-8")
-    return out / "clearance.csv", out / "clearance.json"
+    """``clearance.csv`` and ``clearance.json`` in ``out_dir`` (:func:`.readings.write_rows`)."""
+    variants = [{"name": v.name, "field": v.field, "value": v.value, "kind": v.kind, "why": v.why}
+                for v in VARIANTS]
+    return write_rows(rows, COLUMNS, out_dir, "clearance", {"variants": variants})

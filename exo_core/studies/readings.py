@@ -254,9 +254,10 @@ COLUMNS = ([c.name for c in CHOICES] + ["T", "economy"]
            + ["W_ss_exo_above_alone"])
 
 
-def write_readings(rows: Sequence[Mapping[str, Any]], out_dir: str | Path) -> tuple[Path, Path]:
-    """``readings.csv`` and ``readings.json`` in ``out_dir`` (created): one row per (reading, T); NaN as
-    empty (CSV) / null (JSON)."""
+def write_rows(rows: Sequence[Mapping[str, Any]], columns: Sequence[str], out_dir: str | Path, stem: str,
+               head: Mapping[str, Any]) -> tuple[Path, Path]:
+    """``<stem>.csv`` and ``<stem>.json`` in ``out_dir`` (created): one line / object per row with
+    ``columns``, NaN as empty (CSV) / null (JSON); the JSON has ``head`` (what the rows mean) before them."""
     import csv
     import json
 
@@ -266,16 +267,22 @@ def write_readings(rows: Sequence[Mapping[str, Any]], out_dir: str | Path) -> tu
     def clean(v: Any) -> Any:
         return None if isinstance(v, float) and not math.isfinite(v) else v
 
-    with open(out / "readings.csv", "w", newline="", encoding="utf-8") as f:
-        w = csv.DictWriter(f, fieldnames=COLUMNS)
+    with open(out / f"{stem}.csv", "w", newline="", encoding="utf-8") as f:
+        w = csv.DictWriter(f, fieldnames=list(columns))
         w.writeheader()
         for r in rows:
-            w.writerow({k: "" if clean(r[k]) is None else r[k] for k in COLUMNS})
-    doc = {"choices": [{"name": c.name, "levels": list(c.levels), "default": c.default, "why": dict(c.why)}
-                       for c in CHOICES],
-           "paper_economy": PAPER_ECONOMY, "rows": [{k: clean(r[k]) for k in COLUMNS} for r in rows]}
-    (out / "readings.json").write_text(json.dumps(doc, indent=1), encoding="utf-8")
-    return out / "readings.csv", out / "readings.json"
+            w.writerow({k: "" if clean(r[k]) is None else r[k] for k in columns})
+    doc = {**head, "rows": [{k: clean(r[k]) for k in columns} for r in rows]}
+    (out / f"{stem}.json").write_text(json.dumps(doc, indent=1), encoding="utf-8")
+    return out / f"{stem}.csv", out / f"{stem}.json"
+
+
+def write_readings(rows: Sequence[Mapping[str, Any]], out_dir: str | Path) -> tuple[Path, Path]:
+    """``readings.csv`` and ``readings.json`` in ``out_dir`` (:func:`write_rows`), a row per (reading, T)."""
+    choices = [{"name": c.name, "levels": list(c.levels), "default": c.default, "why": dict(c.why)}
+               for c in CHOICES]
+    head = {"choices": choices, "paper_economy": PAPER_ECONOMY}
+    return write_rows(rows, COLUMNS, out_dir, "readings", head)
 
 
 def claims_under(model: ModelParams, reading: Mapping[str, str], options: SolverOptions | None = None, *,
