@@ -136,9 +136,6 @@ def cmd_readings(args: argparse.Namespace) -> int:
             for r in hits:
                 reading = {c.name: r[c.name] for c in rd.CHOICES}
                 claims = rd.claims_under(model, reading, workers=_workers(args), dask=args.dask)
-                if claims is None:
-                    print(f"  claims under {rd.label(r)}: not evaluated (the sweeps use the paper's lean)")
-                    continue
                 marks = ", ".join(f"{c.name.split('.')[0]} {_mark(c.reproduced)}" for c in claims)
                 print(f"  claims under {rd.label(r)}: {marks}")
         best = rd.closest(rows, T)

@@ -286,15 +286,13 @@ def write_readings(rows: Sequence[Mapping[str, Any]], out_dir: str | Path) -> tu
 
 
 def claims_under(model: ModelParams, reading: Mapping[str, str], options: SolverOptions | None = None, *,
-                 workers: int | None = None, dask: Any = None) -> list[Any] | None:
+                 workers: int | None = None, dask: Any = None) -> list[Any]:
     """The paper's claims (:func:`exo_core.studies.study.evaluate_claims`: its sweeps of Figs. 10-12 and
-    the headline points) under ``reading``; None for a reading with the backward lean (the sweeps are
-    solved at the paper's boundary angle)."""
+    the headline points) under ``reading``, its boundary trunk angle included."""
     from exo_core.studies.study import evaluate_claims, headline_comparisons, run_sweep
 
     r = check_reading(reading)
-    if r["lean"] != BY_NAME["lean"].default:
-        return None
-    m, _ = apply(model, r, DURATIONS[0])
-    points = run_sweep(m, options, workers=workers, dask=dask)
-    return evaluate_claims(m, points, *headline_comparisons(m, options))
+    m, spec = apply(model, r, DURATIONS[0])
+    lean = None if r["lean"] == BY_NAME["lean"].default else spec.trunk_angle
+    points = run_sweep(m, options, workers=workers, dask=dask, trunk_angle=lean)
+    return evaluate_claims(m, points, *headline_comparisons(m, options, trunk_angle=lean))

@@ -25,7 +25,7 @@ import csv
 import json
 import math
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -112,10 +112,17 @@ def paper_sweeps() -> dict[str, list[tuple[float, float]]]:
 
 
 # -- running ------------------------------------------------------------------------------------
-def _solve_point(solver: GaitSolver, case: str, sweep: str, L: float, T: float,
-                 warm: BVPResult | None) -> tuple[SweepPoint, BVPResult | None]:
-    """Solve one point; returns its row and the warm start for the next point of the chain."""
+def _spec(L: float, T: float, trunk_angle: float | None) -> GaitSpec:
+    """The gait at (L, T) with the boundary trunk angle ``trunk_angle`` (None: the paper's)."""
     spec = GaitSpec(step_length=L, step_duration=T)
+    return spec if trunk_angle is None else replace(spec, trunk_angle=trunk_angle)
+
+
+def _solve_point(solver: GaitSolver, case: str, sweep: str, L: float, T: float,
+                 warm: BVPResult | None, trunk_angle: float | None = None
+                 ) -> tuple[SweepPoint, BVPResult | None]:
+    """Solve one point; returns its row and the warm start for the next point of the chain."""
+    spec = _spec(L, T, trunk_angle)
     try:
         res = solver.solve(spec, warm=warm)
     except ExoError:
@@ -129,25 +136,26 @@ def _solve_point(solver: GaitSolver, case: str, sweep: str, L: float, T: float,
 
 
 def _run_chain(model: ModelParams, options: SolverOptions | None, case: str, sweep: str,
-               points: Sequence[tuple[float, float]]) -> list[SweepPoint]:
+               points: Sequence[tuple[float, float]], trunk_angle: float | None = None) -> list[SweepPoint]:
     """Solve one chain by continuation outwards from the point nearest the reference."""
     c = Case(case)
     start, upward, downward = chain_order(points)
     out: dict[int, SweepPoint] = {}
-    row, ref_bvp = _solve_point(GaitSolver(model, c, options), case, sweep, *points[start], None)
+    row, ref_bvp = _solve_point(GaitSolver(model, c, options), case, sweep, *points[start], None, trunk_angle)
     out[start] = row
     for direction in (upward, downward):
         solver = GaitSolver(model, c, options)  # fresh per direction: depends only on the reference
         warm = ref_bvp
         for i in direction:
-            out[i], warm = _solve_point(solver, case, sweep, *points[i], warm)
+            out[i], warm = _solve_point(solver, case, sweep, *points[i], warm, trunk_angle)
     return [out[i] for i in range(len(points))]
 
 
 def chain_task(model: ModelParams, options: SolverOptions | None, case: str, sweep: str,
-               points: Sequence[tuple[float, float]]) -> list[dict[str, Any]]:
+               points: Sequence[tuple[float, float]], trunk_angle: float | None = None
+               ) -> list[dict[str, Any]]:
     """One (case, sweep) chain as a task of :mod:`exo_core.studies.backend`: its rows as plain data."""
-    return [asdict(p) for p in _run_chain(model, options, case, sweep, points)]
+    return [asdict(p) for p in _run_chain(model, options, case, sweep, points, trunk_angle)]
 
 
 #: Name of the resume file of a sweep in its output directory.
@@ -157,8 +165,10 @@ STORE_NAME = "sweep.jsonl"
 def run_sweep(model: ModelParams, options: SolverOptions | None = None, workers: int | None = None,
               progress: Callable[[int, int], None] | None = None, sweeps: Sweeps | None = None,
               cases: Iterable[str] = ("alone", "exo"), dask: Any = None, backend: Backend | None = None,
-              store_dir: str | Path | None = None, restart: bool = False) -> list[SweepPoint]:
-    """Solve every point of ``sweeps`` (default :func:`paper_sweeps`) for every case.
+              store_dir: str | Path | None = None, restart: bool = False,
+              trunk_angle: float | None = None) -> list[SweepPoint]:
+    """Solve every point of ``sweeps`` (default :func:`paper_sweeps`) for every case (``trunk_angle``:
+    the boundary trunk angle, deg; None: the paper's).
 
     Each (case, sweep) chain is one task of :mod:`exo_core.studies.backend`: on ``backend`` if given, else
     on a Dask cluster if ``dask`` (a scheduler address or a Client) is given, else on ``workers``
@@ -181,7 +191,7 @@ def run_sweep(model: ModelParams, options: SolverOptions | None = None, workers:
     check_choice(workers, dask)
     for pts in sw.values():  # bad input fails here, not inside a worker
         for L, T in pts:
-            GaitSpec(step_length=L, step_duration=T).validate_for(model)
+            _spec(L, T, trunk_angle).validate_for(model)
     chains = [(c, name, [(float(L), float(T)) for L, T in pts]) for c in case_list for name, pts in sw.items()
               if pts]
     total = sum(len(p) for _, _, p in chains)
@@ -190,6 +200,8 @@ def run_sweep(model: ModelParams, options: SolverOptions | None = None, workers:
     if store_dir is not None:
         fp = {"kind": "exo sweep", "format": 1, "sweeps": [[c, n, p] for c, n, p in chains],
               "model": to_mapping(model), "options": to_mapping(options or SolverOptions())}
+        if trunk_angle is not None:
+            fp["trunk_angle"] = trunk_angle
         store = TaskStore(Path(store_dir) / STORE_NAME, fp, restart)
     try:
         if store is not None:
@@ -199,7 +211,7 @@ def run_sweep(model: ModelParams, options: SolverOptions | None = None, workers:
             progress(done, total)
         # slow (alone) chains first so they do not end up last on a busy pool
         order = sorted(chains, key=lambda ch: (ch[0] != "alone", -len(ch[2])))
-        tasks = [Task(f"{c}/{name}", chain_task, (model, options, c, name, pts), len(pts))
+        tasks = [Task(f"{c}/{name}", chain_task, (model, options, c, name, pts, trunk_angle), len(pts))
                  for c, name, pts in order if f"{c}/{name}" not in results]
 
         def on_result(task: Task, rows: Any) -> list[Task]:
@@ -226,10 +238,12 @@ def run_sweep(model: ModelParams, options: SolverOptions | None = None, workers:
     return [SweepPoint(**r) for c, name, _ in chains for r in results[f"{c}/{name}"]]
 
 
-def headline_comparisons(model: ModelParams, options: SolverOptions | None = None
-                         ) -> tuple[Comparison, Comparison]:
-    """Both walkers at the stick-figure point (0.5, 0.45) and at the economy point (0.5, 0.5)."""
-    return (compare(model, GaitSpec(0.5, 0.45), options), compare(model, GaitSpec(0.5, 0.5), options))
+def headline_comparisons(model: ModelParams, options: SolverOptions | None = None,
+                         trunk_angle: float | None = None) -> tuple[Comparison, Comparison]:
+    """Both walkers at the stick-figure point (0.5, 0.45) and at the economy point (0.5, 0.5)
+    (``trunk_angle``: as :func:`run_sweep`)."""
+    return (compare(model, _spec(0.5, 0.45, trunk_angle), options),
+            compare(model, _spec(0.5, 0.5, trunk_angle), options))
 
 
 # -- files --------------------------------------------------------------------------------------

@@ -93,5 +93,17 @@ def test_a_rerun_into_the_same_directory_resumes(tmp_path: Path) -> None:
         rd.run_readings(m, points=[rd.default_reading()], durations=(0.5,), workers=1, store_dir=tmp_path)
 
 
-def test_claims_are_not_evaluated_under_another_lean_than_the_sweeps() -> None:
-    assert rd.claims_under(ModelParams(), {"lean": "backward"}) is None
+def test_the_sweeps_and_headline_points_of_a_backward_lean_reading_are_solved_at_its_lean() -> None:
+    """claims_under solves the paper's sweeps at the reading's boundary trunk angle (+3 deg for the
+    backward lean): a sweep point and the headline points are the solver's own at that angle."""
+    from exo_core.studies.study import headline_comparisons, run_sweep
+
+    reading = {"lean": "backward", "payload": "trunk_0.2", "foot": "swapped"}  # a reading near 28 %
+    m, spec = rd.apply(ModelParams(), reading, 0.5)
+    assert spec.trunk_angle == 3.0
+    (point,) = run_sweep(m, sweeps={"T": [(0.5, 0.5)]}, cases=("exo",), workers=1, trunk_angle=3.0)
+    direct = compare(m, spec)
+    assert point.W == direct.exo.W and math.isfinite(point.W)
+    h045, h050 = headline_comparisons(m, trunk_angle=3.0)
+    assert h050.economy == direct.economy and h045.exo.spec.trunk_angle == 3.0
+    assert math.isnan(compare(ModelParams(), GaitSpec(0.5, 0.5, trunk_angle=3.0)).economy)  # ours: no gait
