@@ -44,7 +44,15 @@ from typing import Any
 import numpy as np
 
 from exo_core.common.errors import ExoError
-from exo_core.gait.solver import GaitResult, GaitSolver, GaitSpec, SolverOptions, compare
+from exo_core.gait.solver import (
+    GaitResult,
+    GaitSolver,
+    GaitSpec,
+    SolverOptions,
+    Touchdown,
+    compare,
+    touchdown,
+)
 from exo_core.model.biped import Array, Case
 from exo_core.model.params import ModelParams
 from exo_core.studies.backend import Backend, Task, run_rows
@@ -127,48 +135,6 @@ class BentKneeSolver(GaitSolver):
         q0 = np.array([a - bs, a + bt, -a + bt, -a - bs, tr])
         qT = np.array([-a - bs, -a + bt, a + bt, a - bs, tr])
         return q0, q0.copy(), qT
-
-
-@dataclass(frozen=True)
-class Touchdown:
-    """How a solved gait's swing ankle reaches the ground: the deepest dip below its ground height
-    (``dip`` m, negative = below, at ``t_dip`` s: the vertex of the parabola through the lowest of the
-    solver's samples and its neighbours when it lies between them, else that sample; > 0 for a foot that
-    clears the ground: its lowest inner sample, next to t = 0 or T), how long it stays
-    below (``below`` s), its vertical velocity at T (``v_T`` m/s, > 0 = rising: a dip is forced) and that
-    velocity's two terms, the shins' and the thighs' (m/s; with straight legs sin(alpha) l_s (q1' + q4')
-    and sin(alpha) l_t (q2' + q3')), and the swing knee's flexion rate at T (``knee_rate`` rad/s, < 0 =
-    extending)."""
-
-    dip: float
-    t_dip: float
-    below: float
-    v_T: float
-    v_shins: float
-    v_thighs: float
-    knee_rate: float
-
-
-def touchdown(result: GaitResult, model: ModelParams) -> Touchdown | None:
-    """The touchdown of a solved gait (None without a trajectory)."""
-    tr = result.trajectory
-    if tr is None:
-        return None
-    c = tr.clearance
-    inner = c[1:-1]
-    k = int(inner.argmin()) + 1
-    dt = float(tr.t[1] - tr.t[0])
-    curv = c[k - 1] - 2.0 * c[k] + c[k + 1]  # the parabola through the lowest sample and its neighbours
-    dip, t_dip = float(c[k]), float(tr.t[k])
-    if curv > 0.0 and abs(c[k - 1] - c[k + 1]) <= 2.0 * curv:  # its vertex between the neighbours
-        dip -= float((c[k - 1] - c[k + 1]) ** 2 / (8.0 * curv))
-        t_dip += float(dt * (c[k - 1] - c[k + 1]) / (2.0 * curv))
-    q, w = tr.q[-1], tr.qdot[-1]
-    ls, lt = model.human.shin.length, model.human.thigh.length
-    shins = ls * (math.sin(q[3]) * w[3] - math.sin(q[0]) * w[0])  # legs straight: sin(alpha) l_s (q1 + q4)
-    thighs = lt * (math.sin(q[2]) * w[2] - math.sin(q[1]) * w[1])
-    return Touchdown(dip, t_dip, float((inner < 0.0).sum() * dt), shins + thighs, shins, thighs,
-                     float(w[2] - w[3]))
 
 
 def solve_variant(model: ModelParams, v: Variant, T: float, options: SolverOptions | None) -> dict[str, Any]:

@@ -32,7 +32,7 @@ from pathlib import Path
 from typing import Any
 
 from exo_core.common.errors import ExoError
-from exo_core.gait.solver import GaitSpec, SolverOptions, compare
+from exo_core.gait.solver import GaitSpec, SolverOptions, compare, touchdown
 from exo_core.model.params import ModelParams, PayloadPlacement
 from exo_core.studies.backend import Backend, Task, run_rows
 
@@ -142,9 +142,7 @@ def solve_reading(model: ModelParams, reading: Reading, T: float,
                   options: SolverOptions | None) -> dict[str, Any]:
     """One row: the reading, T, both walkers' W_ss, W_ds, W (J per step), the economy, and the checks
     that matter here (the exoskeleton's W_ss above the biped's; each walker's swing clearance, and its
-    swing ankle's vertical velocity at touchdown ``v_T``: :func:`exo_core.studies.clearance.touchdown`)."""
-    from exo_core.studies.clearance import touchdown  # (clearance builds on this module's constants)
-
+    swing ankle's vertical velocity at touchdown ``v_T``: :func:`exo_core.gait.solver.touchdown`)."""
     m, spec = apply(model, reading, T)
     c = compare(m, spec, options)
     row: dict[str, Any] = {**reading, "T": T}

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from exo_core.common.errors import ExoError
-from exo_core.gait.solver import GaitSolver, GaitSpec, compare
+from exo_core.gait.solver import GaitSolver, GaitSpec, compare, touchdown
 from exo_core.model.biped import Case
 from exo_core.model.params import ModelParams
 from exo_core.studies import clearance as cl
@@ -29,7 +29,7 @@ def test_touchdown_velocity_is_the_swing_ankles(case: Case, knee: float) -> None
     m, spec = ModelParams(), GaitSpec(0.5, 0.5)
     solver = GaitSolver(m, case) if not knee else cl.BentKneeSolver(m, math.radians(knee))
     res = solver.solve(spec)
-    td = cl.touchdown(res, m)
+    td = touchdown(res, m)
     assert td is not None
     dense = solver.trajectory(spec, res.bvp.w0, samples=100001)
     t, c = dense.t, dense.clearance
@@ -70,7 +70,7 @@ def test_bent_knee_boundaries_are_what_they_say_and_lift_the_foot() -> None:
     for got, want in zip(straight, GaitSolver(m, Case.ALONE).boundary(spec), strict=True):
         np.testing.assert_array_equal(got, want)
     res = bent.solve(spec)
-    td = cl.touchdown(res, m)
+    td = touchdown(res, m)
     assert res.success and td is not None and td.v_T < 0.0 and td.dip > 0.0 and td.below == 0.0
     check = next(c for c in res.checks if c.name == "min swing-foot clearance")
     assert check.passed
