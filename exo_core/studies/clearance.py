@@ -20,7 +20,7 @@ its terms, and the energies::
     rows = run_clearance(ModelParams())
     holding(rows)                # the rows where the clearance holds for both walkers (none, here)
 
-The variants are the two remaining questions of issue 17, each labelled with what it is:
+The variants are issue 17's two remaining questions and one answer, each labelled with what it is:
 
 * the COP law (``psi_mid``, :attr:`~exo_core.model.params.Foot.psi_mid`): eq. (16) is called a
   polynomial "of fourth order", but its five conditions give the cubic 3s^2 - 2s^3. A genuine quartic
@@ -64,8 +64,9 @@ NO_EXO = "not solved: the exoskeleton's stance knee is locked straight (eq. 14);
 
 @dataclass(frozen=True)
 class Variant:
-    """One change to this project's reading: ``field`` (``psi_mid`` or ``trunk_angle``) set to ``value``;
-    ``kind`` says what it is (``ours``, ``sensitivity``) and ``why`` where it comes from."""
+    """One change to this project's reading: ``field`` (``psi_mid``, ``trunk_angle`` or ``knee_flexion``,
+    deg) set to ``value``; ``kind`` says what it is (``ours``, ``sensitivity``, ``other model``) and
+    ``why`` where it comes from."""
 
     name: str
     field: str
@@ -82,7 +83,8 @@ _KNEE = ("both knees flexed {:g} deg at both boundary configurations instead of 
          "the contact phase: podiapaedia.org, 'Angular kinematics of gait'): the biped alone only, the "
          "exoskeleton's knee is locked straight (eq. 14)")
 
-#: This project's reading first, then the ψ law and the boundary trunk angle (see the module docstring).
+#: This project's reading first, then the ψ law, the boundary trunk angle and the bent boundary knees (see
+#: the module docstring).
 VARIANTS: tuple[Variant, ...] = (
     Variant("ours", "psi_mid", 0.5, "ours", "docs/model.md: psi(1/2) = 1/2, trunk -3 deg, legs straight"),
     *(Variant(f"psi_mid={v:g}", "psi_mid", v, "sensitivity", _PSI.format(v))
