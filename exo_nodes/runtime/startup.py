@@ -89,8 +89,12 @@ def interrupt(signame: str) -> None:
 
 def interrupted_by(exc: BaseException) -> Interrupted | None:
     """The :class:`Interrupted` that ``exc`` is or was raised from (its ``__cause__``/``__context__`` chain),
-    else None. Numba turns an exception raised in a Python callback of compiled code (a signal handler
-    running inside ``_numba_unpickle``) into a ``SystemError`` raised from it."""
+    or the one of a stop signal the start-up has received (the exception came out of the code it
+    interrupted); else None.
+
+    Both happen: Numba turns an exception raised in a Python callback of compiled code (a signal handler
+    running inside ``_numba_unpickle``) into a ``SystemError`` raised from it, and C code may drop it for
+    an error of its own (NumPy's import: ``PyCapsule_Import could not import module "datetime"``)."""
     seen: set[int] = set()
     e: BaseException | None = exc
     while e is not None and id(e) not in seen:
@@ -98,7 +102,7 @@ def interrupted_by(exc: BaseException) -> Interrupted | None:
             return e
         seen.add(id(e))
         e = e.__cause__ or e.__context__
-    return None
+    return None if _Pending.signal is None else Interrupted(_Pending.signal)
 
 
 def done() -> None:
@@ -183,7 +187,7 @@ def missing_dependency(exc: ModuleNotFoundError) -> str:
 def _missing_dependency(kind: type[BaseException], exc: BaseException, tb: Any) -> None:
     if isinstance(exc, ModuleNotFoundError) and exc.name:
         print(missing_dependency(exc), file=sys.stderr)
-    elif interrupted_by(exc) is not None:  # a signal while importing, wrapped by a callback's caller
+    elif interrupted_by(exc) is not None:  # a signal while importing, wrapped or dropped on its way
         sys.stderr.flush()
         os._exit(0)  # _early has written its line; an excepthook cannot set the exit status otherwise
     else:

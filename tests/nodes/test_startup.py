@@ -80,23 +80,58 @@ def test_a_signal_while_the_node_imports_its_modules_ends_it_cleanly(
 
 WRAPPED = """import os, signal, sys, time
 from exo_nodes.runtime.lifecycle import run_node
-def construct():  # Numba's way: an exception raised in a Python callback of compiled code comes out wrapped
+def construct():
+    lost = False
     try:
         os.kill(os.getpid(), signal.SIG{sig})
-        time.sleep(30.0)
+        # short sleeps: the signal may reach another thread, and then a single long sleep would not be
+        # interrupted (the main thread runs the handler at its next bytecode; once seen in CI: 30 s)
+        for _ in range(3000):
+            time.sleep(0.01)
     except BaseException as exc:
-        raise SystemError("CPUDispatcher(<function f>) returned a result with an exception set") from exc
+        if {lost}:  # C code's way: its own error instead (NumPy's import), the signal's exception gone
+            lost = True
+        else:  # Numba's way: an exception raised in a Python callback of compiled code comes out wrapped
+            raise SystemError("CPUDispatcher(<function f>) returned a result with an exception set") from exc
+    if lost:
+        raise ImportError('PyCapsule_Import could not import module "datetime"')
 sys.exit(run_node(construct, ["plant"]))
+"""
+#: The same while the node's modules are imported (the early handlers, sys.excepthook at the top level).
+LOST_IN_IMPORT = """import os, signal, sys, time
+from exo_nodes.runtime import startup
+startup.install_early_handlers()
+lost = False
+try:
+    os.kill(os.getpid(), signal.SIG{sig})
+    for _ in range(3000):
+        time.sleep(0.01)
+except BaseException:
+    lost = True
+if lost:
+    raise ImportError('PyCapsule_Import could not import module "datetime"')
 """
 
 
+@pytest.mark.parametrize("lost", [False, True], ids=["wrapped", "dropped"])
 @pytest.mark.parametrize("sig", ["INT", "TERM"])
-def test_a_signal_wrapped_in_another_exception_while_constructing_still_ends_it_cleanly(sig: str) -> None:
+def test_a_signal_wrapped_in_another_exception_while_constructing_still_ends_it_cleanly(
+        sig: str, lost: bool) -> None:
     # seen in CI: SIGINT during the plant's gait solve landed in numba's _numba_unpickle callback
-    p = subprocess.run([sys.executable, "-c", WRAPPED.format(sig=sig)], capture_output=True, text=True,
-                       timeout=HANG, cwd=ROOT)
+    p = subprocess.run([sys.executable, "-c", WRAPPED.format(sig=sig, lost=lost)], capture_output=True,
+                       text=True, timeout=HANG, cwd=ROOT)
     assert p.returncode == 0, p.stderr
     assert p.stderr.strip() == f"plant: SIG{sig} while starting (constructing the node): exiting", p.stderr
+
+
+@pytest.mark.parametrize("sig", ["INT", "TERM"])
+def test_a_signal_whose_exception_c_code_dropped_while_importing_still_ends_it_cleanly(sig: str) -> None:
+    # seen: SIGTERM while NumPy imported its C extension gave "PyCapsule_Import could not import module
+    # 'datetime'", with no trace of the signal's exception, and a traceback with status 1
+    p = subprocess.run([sys.executable, "-c", LOST_IN_IMPORT.format(sig=sig)], capture_output=True, text=True,
+                       timeout=HANG, cwd=ROOT)
+    assert p.returncode == 0, p.stderr
+    assert p.stderr.strip() == f"SIG{sig} while starting (importing the node's modules): exiting", p.stderr
 
 
 def test_an_interrupt_is_found_through_the_exceptions_raised_from_it() -> None:
