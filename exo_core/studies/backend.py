@@ -454,23 +454,30 @@ def run_rows(tasks: list[Task], *, store_path: str | Path | None = None,
              progress: Callable[[int, int], None] | None = None, backend: Backend | None = None,
              workers: int | None = None, dask: Any = None) -> list[Any]:
     """The results of ``tasks`` (plain JSON data, e.g. a study's rows), in their order: run on
-    :func:`run_on`'s backend, each kept in the :class:`TaskStore` at ``store_path`` (with ``fingerprint``)
-    as it finishes, so a rerun with the same fingerprint runs only the missing ones. ``progress(done,
-    total)`` after each."""
+    :func:`run_on`'s backend in that order, each kept in the :class:`TaskStore` at ``store_path`` (with
+    ``fingerprint``) as it finishes, so a rerun with the same fingerprint runs only the missing ones.
+    ``progress(done, total)``, in points (:attr:`Task.points`): once for the results read back, if any,
+    then after each task."""
     results: dict[str, Any] = {}
     store = None
     if store_path is not None:
         store = TaskStore(store_path, fingerprint or {}, restart)
         keys = {t.key for t in tasks}
         results.update({k: v for k, v in store.done.items() if k in keys})
+    total = sum(t.points for t in tasks)
+    done_points = sum(t.points for t in tasks if t.key in results)
+    if progress is not None and done_points:
+        progress(done_points, total)
 
     def done(task: Task, result: Any) -> list[Task]:
+        nonlocal done_points
         result = json.loads(json.dumps(result))  # the same plain data as read back from the file
         if store is not None:
             store.add(task.key, result)
         results[task.key] = result
+        done_points += task.points
         if progress is not None:
-            progress(len(results), len(tasks))
+            progress(done_points, total)
         return []
 
     try:

@@ -37,7 +37,7 @@ from exo_core.model.params import ModelParams
 from exo_core.sim.closed_loop import LoopConfig, simulate
 from exo_core.sim.plant import PlantConfig, PlantEventKind
 from exo_core.sim.sensors import Injection
-from exo_core.studies.backend import Backend, Task, run_on
+from exo_core.studies.backend import Backend, Task, run_rows
 
 
 @dataclass(frozen=True)
@@ -227,13 +227,4 @@ def run_campaign(model: ModelParams, combos: Sequence[Combination], cfg: Campaig
         raise ExoError("a campaign needs at least one combination of policy, sensors and brakes.")
     tasks = [Task(f"{i}/{w}", walk, (model, combo, c, w)) for i, combo in enumerate(combos)
              for w in range(c.walks)]
-    results: dict[str, dict[str, Any]] = {}
-
-    def done(task: Task, row: dict[str, Any]) -> list[Task]:
-        results[task.key] = row
-        if progress is not None:
-            progress(len(results), len(tasks))
-        return []
-
-    run_on(tasks, done, backend=backend, workers=workers, dask=dask)
-    return [results[t.key] for t in tasks]
+    return run_rows(tasks, progress=progress, backend=backend, workers=workers, dask=dask)

@@ -43,7 +43,7 @@ from exo_core.gait.solver import (
 )
 from exo_core.model.biped import Case
 from exo_core.model.params import ModelParams
-from exo_core.studies.backend import Backend, Task, TaskStore, check_choice, make_backend, run_tasks
+from exo_core.studies.backend import Backend, Task, check_choice, run_rows
 from exo_core.studies.status import check_reason
 
 #: A sweep: name ("T" or "L") -> ordered (step_length, step_duration) points.
@@ -194,48 +194,19 @@ def run_sweep(model: ModelParams, options: SolverOptions | None = None, workers:
             _spec(L, T, trunk_angle).validate_for(model)
     chains = [(c, name, [(float(L), float(T)) for L, T in pts]) for c in case_list for name, pts in sw.items()
               if pts]
-    total = sum(len(p) for _, _, p in chains)
-    results: dict[str, list[dict[str, Any]]] = {}
-    store = None
-    if store_dir is not None:
-        fp = {"kind": "exo sweep", "format": 1, "sweeps": [[c, n, p] for c, n, p in chains],
-              "model": to_mapping(model), "options": to_mapping(options or SolverOptions())}
-        if trunk_angle is not None:
-            fp["trunk_angle"] = trunk_angle
-        store = TaskStore(Path(store_dir) / STORE_NAME, fp, restart)
-    try:
-        if store is not None:
-            results.update({k: v for k, v in store.done.items() if k in {f"{c}/{n}" for c, n, _ in chains}})
-        done = sum(len(v) for v in results.values())
-        if progress is not None and done:
-            progress(done, total)
-        # slow (alone) chains first so they do not end up last on a busy pool
-        order = sorted(chains, key=lambda ch: (ch[0] != "alone", -len(ch[2])))
-        tasks = [Task(f"{c}/{name}", chain_task, (model, options, c, name, pts, trunk_angle), len(pts))
-                 for c, name, pts in order if f"{c}/{name}" not in results]
-
-        def on_result(task: Task, rows: Any) -> list[Task]:
-            nonlocal done
-            rows = json.loads(json.dumps(rows))  # the same plain data as read back from the file
-            if store is not None:
-                store.add(task.key, rows)
-            results[task.key] = rows
-            done += task.points
-            if progress is not None:
-                progress(done, total)
-            return []
-
-        if tasks:
-            be = backend if backend is not None else make_backend(workers, dask, max_tasks=len(tasks))
-            try:
-                run_tasks(be, tasks, on_result)
-            finally:
-                if backend is None:
-                    be.close()
-    finally:
-        if store is not None:
-            store.close()
-    return [SweepPoint(**r) for c, name, _ in chains for r in results[f"{c}/{name}"]]
+    fp: dict[str, Any] = {"kind": "exo sweep", "format": 1, "sweeps": [[c, n, p] for c, n, p in chains],
+                          "model": to_mapping(model), "options": to_mapping(options or SolverOptions())}
+    if trunk_angle is not None:
+        fp["trunk_angle"] = trunk_angle
+    # slow (alone) chains first so they do not end up last on a busy pool
+    order = sorted(chains, key=lambda ch: (ch[0] != "alone", -len(ch[2])))
+    tasks = [Task(f"{c}/{name}", chain_task, (model, options, c, name, pts, trunk_angle), len(pts))
+             for c, name, pts in order]
+    rows = run_rows(tasks, store_path=None if store_dir is None else Path(store_dir) / STORE_NAME,
+                    fingerprint=fp, restart=restart, progress=progress, backend=backend, workers=workers,
+                    dask=dask)
+    by_key = {t.key: r for t, r in zip(tasks, rows, strict=True)}
+    return [SweepPoint(**r) for c, name, _ in chains for r in by_key[f"{c}/{name}"]]
 
 
 def headline_comparisons(model: ModelParams, options: SolverOptions | None = None,

@@ -101,7 +101,8 @@ def test_a_rising_ankle_forces_a_dip_and_each_variant_is_what_it_says(tmp_path: 
     seen: list[tuple[int, int]] = []
     again = cl.run_clearance(m, variants=picks, durations=(0.5,), workers=1, store_dir=tmp_path,
                              progress=lambda done, total: seen.append((done, total)))
-    assert seen == [] and [r["exo_W"] for r in again] == [r["exo_W"] for r in rows]
+    assert seen == [(len(rows), len(rows))]  # one report, of the rows read back: nothing solved again
+    assert [r["exo_W"] for r in again] == [r["exo_W"] for r in rows]
     csv_path, json_path = cl.write_clearance(rows, tmp_path)
     assert len(csv_path.read_text().splitlines()) == 5 and '"kind": "sensitivity"' in json_path.read_text()
     assert all(math.isfinite(r["alone_v_T"]) for r in rows) and np.isfinite(rows[0]["economy"])

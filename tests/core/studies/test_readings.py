@@ -87,7 +87,7 @@ def test_a_rerun_into_the_same_directory_resumes(tmp_path: Path) -> None:
     seen: list[tuple[int, int]] = []
     again = rd.run_readings(m, points=points, durations=(0.5,), workers=1, store_dir=tmp_path,
                             progress=lambda done, total: seen.append((done, total)))
-    assert again == first and seen == []  # nothing solved again: every row came from the file
+    assert again == first and seen == [(1, 1)]  # one report, of the rows read back: nothing solved again
     assert len((tmp_path / rd.STORE_NAME).read_text().splitlines()) == 2  # the header, one solve
     with pytest.raises(ExoError, match="readings"):
         rd.run_readings(m, points=[rd.default_reading()], durations=(0.5,), workers=1, store_dir=tmp_path)
