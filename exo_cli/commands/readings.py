@@ -18,8 +18,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from exo_cli.commands.study import ProgressBar, _workers
-from exo_cli.options import add_model_args, model_from_args
+from exo_cli.commands.study import ProgressBar, _common, _workers
+from exo_cli.options import model_from_args
 from exo_core.common.config import json_value
 from exo_core.studies import clearance as cl
 from exo_core.studies import readings as rd
@@ -37,39 +37,35 @@ clearance.csv and clearance.json.
 """
 
 
-def add_parsers(sub: Any) -> None:
-    """Register ``exo readings`` on the ``exo`` subparsers object."""
-    p = sub.add_parser("readings",
-                       help="the paper's ambiguous readings, alone and combined: which give its economy?",
-                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    add_model_args(p)
-    p.add_argument("--reading", metavar="CHOICE=LEVEL,...", help="solve this reading only (others ours)")
-    p.add_argument("--out", metavar="DIR", help="write readings.csv, readings.json, readings_tornado.png; "
-                   "finished solves are kept in DIR/readings.jsonl, so a rerun resumes")
+def _study_parser(sub: Any, name: str, help: str, description: str, writes: str) -> argparse.ArgumentParser:
+    """A study's subcommand with the options both share: the model, ``--out`` (``writes``; resumable),
+    ``--restart``, ``--json``, the backend (``--workers``, ``--dask``) and ``--no-progress``."""
+    p = sub.add_parser(name, help=help, description=description,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    _common(p)
+    p.add_argument("--out", metavar="DIR", help=f"write {writes}; finished solves are kept in "
+                   f"DIR/{name}.jsonl, so a rerun resumes")
     p.add_argument("--restart", action="store_true",
                    help="with --out: discard the solves kept there from other arguments")
+    p.add_argument("--json", action="store_true", help="print the rows as JSON")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    return p
+
+
+def add_parsers(sub: Any) -> None:
+    """Register ``exo readings`` and ``exo clearance`` on the ``exo`` subparsers object."""
+    p = _study_parser(sub, "readings",
+                      "the paper's ambiguous readings, alone and combined: which give its economy?", __doc__,
+                      "readings.csv, readings.json, readings_tornado.png")
+    p.add_argument("--reading", metavar="CHOICE=LEVEL,...", help="solve this reading only (others ours)")
     p.add_argument("--claims", action="store_true",
                    help="also check the paper's claims (its sweeps, Figs. 10-12) under each reading within "
                         "2 points of 28 %% (a sweep each)")
-    p.add_argument("--json", action="store_true", help="print the rows as JSON")
-    p.add_argument("--workers", type=int, metavar="N", help="parallel processes (default: CPU count)")
-    p.add_argument("--dask", metavar="ADDR", help="run on this Dask scheduler (tcp://HOST:PORT)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=cmd_readings)
-    c = sub.add_parser("clearance",
-                       help="the §3.3 swing clearance: why the ankle dips before touchdown",
-                       description=CLEARANCE_DOC, formatter_class=argparse.RawDescriptionHelpFormatter)
-    add_model_args(c)
+    c = _study_parser(sub, "clearance", "the §3.3 swing clearance: why the ankle dips before touchdown",
+                      CLEARANCE_DOC, "clearance.csv, clearance.json")
     c.add_argument("--variant", metavar="NAME", action="append",
                    help="solve this variant only (repeatable; default all: " + ", ".join(cl.BY_NAME) + ")")
-    c.add_argument("--out", metavar="DIR", help="write clearance.csv, clearance.json; finished solves are "
-                   "kept in DIR/clearance.jsonl, so a rerun resumes")
-    c.add_argument("--restart", action="store_true",
-                   help="with --out: discard the solves kept there from other arguments")
-    c.add_argument("--json", action="store_true", help="print the rows as JSON")
-    c.add_argument("--workers", type=int, metavar="N", help="parallel processes (default: CPU count)")
-    c.add_argument("--dask", metavar="ADDR", help="run on this Dask scheduler (tcp://HOST:PORT)")
-    c.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     c.set_defaults(func=cmd_clearance)
 
 
@@ -145,8 +141,7 @@ def cmd_readings(args: argparse.Namespace) -> int:
                    f"{_pct(ours['economy']).strip()}" if hits else
                    f"not reproduced under any combination; the closest: {rd.label(best)} "
                    f"({_pct(best['economy']).strip()})")
-        rising = sum(1 for r in rows for w in ("alone", "exo") if r[f"{w}_v_T"] > 0.0)
-        solved = sum(1 for r in rows for w in ("alone", "exo") if math.isfinite(r[f"{w}_v_T"]))
+        rising, solved = cl.rising(rows)
         print(f"\nverdict: {verdict}. The §3.3 clearance holds for both walkers in {len(clear)} of "
               f"{len(rows)} solves; the swing ankle rises onto the ground at touchdown in {rising} of "
               f"{solved} single supports solved (exo clearance: why that forces the dip).")
@@ -189,8 +184,7 @@ def cmd_clearance(args: argparse.Namespace) -> int:
                      f"v(T) {r[f'{w}_v_T']:+.3f} = {r[f'{w}_v_shins']:+.3f} {r[f'{w}_v_thighs']:+.3f}")
         print(line)
     held = cl.holding(rows)
-    rising = sum(1 for r in rows for w in ("alone", "exo") if r[f"{w}_v_T"] > 0.0)
-    solved = sum(1 for r in rows for w in ("alone", "exo") if math.isfinite(r[f"{w}_v_T"]))
+    rising, solved = cl.rising(rows)
     alone = [f"{r['variant']} at {r['T']:g} s (W {r['alone_W']:.1f} J)" for r in rows if cl.holds(r, "alone")]
     print(f"\nthe clearance holds for both walkers in {len(held)} of {len(rows)} rows, for the biped alone "
           f"in {len(alone)}{': ' + ', '.join(alone) if alone else ''}; the ankle rises onto the ground "

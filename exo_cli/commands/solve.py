@@ -154,12 +154,12 @@ def cmd_solve(args: argparse.Namespace) -> int:
     spec.validate_for(model)
     options = options_from_args(args)
     cases = [Case.ALONE, Case.EXO] if args.case == "both" else [Case(args.case)]
+    comp: Comparison | None = None
     if len(cases) == 2:  # the biped alone warm-started from the exoskeleton walker (compare)
-        comp: Comparison | None = compare(model, spec, options)
-        assert comp is not None
+        comp = compare(model, spec, options)
         results = {"alone": comp.alone, "exo": comp.exo}
     else:
-        comp, results = None, {c.value: GaitSolver(model, c, options).solve(spec) for c in cases}
+        results = {c.value: GaitSolver(model, c, options).solve(spec) for c in cases}
     if args.json:
         doc: dict[str, Any] = {"step_length": spec.step_length, "step_duration": spec.step_duration,
                                "trunk_angle_deg": spec.trunk_angle, "payload_mass": model.payload.mass,

@@ -66,6 +66,12 @@ def gauss_solve(A: Array, b: Array, x: Array, tiny: float) -> bool:
 
 
 @njit(cache=True, fastmath=False)
+def _cop_x(s: float, heel: float, cop_end: float, c4: float) -> float:
+    """l_x(s) of eq. (15) with psi(s) = 3 s^2 - 2 s^3 + c4 s^2 (1 - s)^2 (:attr:`Foot.psi_quartic`)."""
+    return -heel + (3.0 * s * s - 2.0 * s * s * s + c4 * (s * s * (1.0 - s) * (1.0 - s))) * (cop_end + heel)
+
+
+@njit(cache=True, fastmath=False)
 def _accel(t: float, p: Array, w: Array, mu: Array, beta: Array, inertia: Array, g: float, mt: float,
            heel: float, cop_end: float, ly: float, c4: float, T: float, ankle: bool, out: Array, M: Array,
            rhs: Array,
@@ -84,10 +90,8 @@ def _accel(t: float, p: Array, w: Array, mu: Array, beta: Array, inertia: Array,
         M[i, i] += inertia[i]
         rhs[i] = -(acc - g * beta[i] * sq[i])
     k0 = 0.0
+    lx = _cop_x(t / T, heel, cop_end, c4) if ankle else 0.0
     if ankle:
-        s = t / T
-        lx = -heel + (3.0 * s * s - 2.0 * s * s * s + c4 * (s * s * (1.0 - s) * (1.0 - s))) * (cop_end
-                                                                                        + heel)
         for j in range(n):
             kj = beta[j] * (-lx * sq[j] - ly * cq[j])
             M[0, j] -= kj
@@ -97,9 +101,6 @@ def _accel(t: float, p: Array, w: Array, mu: Array, beta: Array, inertia: Array,
     gauss_solve(M, rhs, out, 0.0)
     gamma5 = 0.0
     if ankle:
-        s = t / T
-        lx = -heel + (3.0 * s * s - 2.0 * s * s * s + c4 * (s * s * (1.0 - s) * (1.0 - s))) * (cop_end
-                                                                                        + heel)
         for j in range(n):
             gamma5 += beta[j] * (-lx * sq[j] - ly * cq[j]) * out[j]
         gamma5 += k0

@@ -43,6 +43,7 @@ from typing import Any
 
 import numpy as np
 
+from exo_core.common.config import to_mapping
 from exo_core.common.errors import ExoError
 from exo_core.gait.solver import (
     GaitResult,
@@ -173,8 +174,6 @@ def run_clearance(model: ModelParams, options: SolverOptions | None = None, *,
                   restart: bool = False) -> list[dict[str, Any]]:
     """Every variant at each T of ``durations``; rows in that order, one task each (see
     :func:`exo_core.studies.backend.run_rows`; ``store_dir``: resumable, as ``run_readings``)."""
-    from exo_core.common.config import to_mapping
-
     tasks = [Task(f"{v.name}/{T:g}", solve_variant, (model, v, T, options))
              for v in variants for T in durations]
     fp = {"kind": "exo clearance", "format": 1, "variants": [v.name for v in variants],
@@ -193,6 +192,14 @@ def holds(row: Mapping[str, Any], case: str) -> bool:
 def holding(rows: Sequence[Mapping[str, Any]]) -> list[Mapping[str, Any]]:
     """The rows where the clearance holds for both walkers."""
     return [r for r in rows if holds(r, "alone") and holds(r, "exo")]
+
+
+def rising(rows: Sequence[Mapping[str, Any]]) -> tuple[int, int]:
+    """(rising, solved): how many of the rows' single supports (both walkers) reach T with the swing ankle
+    rising (``v_T`` > 0: a dip is forced), of how many solved (a finite ``v_T``); for the rows of this
+    study and of :mod:`exo_core.studies.readings` alike."""
+    v = [r[f"{w}_v_T"] for r in rows for w in ("alone", "exo")]
+    return sum(1 for x in v if x > 0.0), sum(1 for x in v if math.isfinite(x))
 
 
 COLUMNS = (["variant", "kind", "T", "economy"]

@@ -31,6 +31,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
+from exo_core.common.config import json_value, to_mapping
 from exo_core.common.errors import ExoError
 from exo_core.gait.solver import GaitSpec, SolverOptions, compare, touchdown
 from exo_core.model.params import ModelParams, PayloadPlacement
@@ -182,8 +183,6 @@ def run_readings(model: ModelParams, options: SolverOptions | None = None, *,
     processes. With ``store_dir`` each finished task is appended to ``store_dir/readings.jsonl`` and a
     rerun with the same arguments solves only the missing ones (other arguments: an error unless
     ``restart``)."""
-    from exo_core.common.config import to_mapping
-
     todo = [check_reading(r) for r in (points if points is not None else readings())]
     tasks = [Task(f"{i}/{T:g}", solve_reading, (model, r, T, options)) for i, r in enumerate(todo)
              for T in durations]
@@ -255,22 +254,21 @@ COLUMNS = ([c.name for c in CHOICES] + ["T", "economy"]
 def write_rows(rows: Sequence[Mapping[str, Any]], columns: Sequence[str], out_dir: str | Path, stem: str,
                head: Mapping[str, Any]) -> tuple[Path, Path]:
     """``<stem>.csv`` and ``<stem>.json`` in ``out_dir`` (created): one line / object per row with
-    ``columns``, NaN as empty (CSV) / null (JSON); the JSON has ``head`` (what the rows mean) before them."""
+    ``columns``, NaN as empty (CSV) / null (JSON: :func:`~exo_core.common.config.json_value`); the JSON
+    has ``head`` (what the rows mean) before them."""
     import csv
     import json
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
 
-    def clean(v: Any) -> Any:
-        return None if isinstance(v, float) and not math.isfinite(v) else v
-
     with open(out / f"{stem}.csv", "w", newline="", encoding="utf-8") as f:
         w = csv.DictWriter(f, fieldnames=list(columns))
         w.writeheader()
         for r in rows:
-            w.writerow({k: "" if clean(r[k]) is None else r[k] for k in columns})
-    doc = {**head, "rows": [{k: clean(r[k]) for k in columns} for r in rows]}
+            w.writerow({k: "" if isinstance(r[k], float) and not math.isfinite(r[k]) else r[k]
+                        for k in columns})
+    doc = {**head, "rows": [{k: json_value(r[k]) for k in columns} for r in rows]}
     (out / f"{stem}.json").write_text(json.dumps(doc, indent=1), encoding="utf-8")
     return out / f"{stem}.csv", out / f"{stem}.json"
 
